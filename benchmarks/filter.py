@@ -4,7 +4,7 @@ closed loop, 15 states.
 Run: python benchmarks/filter.py [--profile]
 Last line: ``filter_samples_per_s=<number>``.
 
-The data are the simulated car drive of :func:`insgnss.scenarios.car_drive`
+The data are the simulated car drive of :func:`insgnss.sim.scenarios.car_drive`
 (tactical-grade IMU, lever arm, 1 Hz GNSS position and velocity).
 """
 
@@ -13,13 +13,14 @@ from __future__ import annotations
 import sys
 import time
 
-from insgnss import ekf, scenarios
+from insgnss import ekf
 from insgnss.errors import NAV15
 from insgnss.imu import TACTICAL
+from insgnss.sim.scenarios import car_drive
 
 
 def data(duration_s: float = 3600.0, rate_hz: float = 200.0, seed: int = 0):
-    sc = scenarios.car_drive(duration_s, TACTICAL, imu_rate_hz=rate_hz, gnss_rate_hz=1.0,
+    sc = car_drive(duration_s, TACTICAL, imu_rate_hz=rate_hz, gnss_rate_hz=1.0,
                              rng=seed)
     return sc.truth0, sc.t, sc.dtheta_p, sc.dv_p, sc.measurements
 

@@ -1,7 +1,7 @@
 """Strapdown benchmark: 1 hour of 200 Hz IMU increments through the batch API.
 
 Run: python benchmarks/strapdown.py
-The increments are those of the simulated car drive (``scenarios.car_drive``,
+The increments are those of the simulated car drive (``car_drive``,
 tactical IMU errors). Prints the batch throughput (last line
 ``strapdown_samples_per_s=<number>``) and the step API's cost per sample.
 """
@@ -13,14 +13,14 @@ import time
 import numpy as np
 
 from insgnss import strapdown
+from insgnss.sim.scenarios import car_drive
 
 
 def drive_increments(duration_s: float, rate_hz: float):
     """IMU increments of the simulated car drive (a physical trajectory: a free
     synthetic motion would fall through the Earth within the hour)."""
-    from insgnss import scenarios
 
-    sc = scenarios.car_drive(duration_s, imu_rate_hz=rate_hz, rng=0)
+    sc = car_drive(duration_s, imu_rate_hz=rate_hz, rng=0)
     return sc.truth0, sc.t, sc.dtheta_p, sc.dv_p
 
 

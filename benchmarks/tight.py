@@ -1,6 +1,6 @@
 """Tightly coupled filter benchmark: 1 hour of 200 Hz IMU, 1 Hz pseudoranges and range rates.
 
-The simulated car drive of :func:`insgnss.tight.drive_scenario` (industrial MEMS
+The simulated car drive of :func:`insgnss.sim.scenarios.drive_scenario` (industrial MEMS
 IMU) with a 31-satellite GPS-like constellation and a 5 deg mask, so that 8-10
 satellites are in view: about 3600 epochs x 9 x 2 = 65 000 scalar updates.
 The filter has 17 states (NAV15 + clock bias and drift) and the default
@@ -24,23 +24,25 @@ import time
 
 import numpy as np
 
-from insgnss import tight
 from insgnss.errors import NAV15
+from insgnss.gnss.spp import single_point
+from insgnss.gnss.tight import build_measurements, tight_filter
 from insgnss.imu import INDUSTRIAL
+from insgnss.sim.scenarios import drive_scenario
 
 
 def build(duration_s: float, rate_hz: float, seed: int = 0):
-    ts = tight.drive_scenario(duration_s, INDUSTRIAL, imu_rate_hz=rate_hz, rng=seed, n_sats=31,
+    ts = drive_scenario(duration_s, INDUSTRIAL, imu_rate_hz=rate_hz, rng=seed, n_sats=31,
                               elevation_mask_deg=5.0)
-    sol = tight.single_point(ts.obs, ts.ephemerides)
-    tm = tight.build_measurements(ts.obs, ts.ephemerides, sol.r_e,
+    sol = single_point(ts.obs, ts.ephemerides)
+    tm = build_measurements(ts.obs, ts.ephemerides, sol.r_e,
                                   lever_arm_p=ts.sim.lever_arm_p)
     return ts, tm
 
 
 def run_once(ts, tm):
     sc = ts.scenario
-    kf = tight.tight_filter(sc.truth0, INDUSTRIAL, tm.by_epoch[0], layout=NAV15)  # 17 states
+    kf = tight_filter(sc.truth0, INDUSTRIAL, tm.by_epoch[0], layout=NAV15)  # 17 states
     return kf.run(sc.t, sc.dtheta_p, sc.dv_p, tm.flat(1))
 
 

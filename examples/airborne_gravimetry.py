@@ -5,7 +5,7 @@ and 2500 m height joined by 120 s half-circle turns (lines 5.3 km apart),
 31.5 minutes of flight in all. The true gravity is normal gravity plus the
 field of 60 buried point masses (down component 20 mGal RMS at flight height,
 correlation distance ~16 km), so the simulated accelerometers sense it. The
-IMU is navigation grade (:data:`insgnss.gravimetry.GRAVIMETRY_IMU`: the
+IMU is navigation grade (:data:`insgnss.imu.GRAVIMETRY_IMU`: the
 numbers of ``insgnss.imu.NAVIGATION`` with a 1 ug in-run accelerometer
 stability, 25 ug turn-on bias) at 50 Hz; GNSS antenna positions (2 cm, PPK)
 and velocities (2 cm/s) at 10 Hz.
@@ -36,8 +36,10 @@ from typing import Any
 
 import numpy as np
 
-from insgnss import gravimetry as gm
+from insgnss.analysis.plots import save_figures
 from insgnss.imu import MGAL
+from insgnss.sim.airborne import Survey, airborne_survey
+from insgnss.workflows.survey_study import Assessment, SurveyRun, assess, run_survey
 
 NAME = "airborne_gravimetry"
 HALF_WAVELENGTH_M = 2000.0
@@ -71,10 +73,10 @@ def main(
         ``inside_3sigma``, the GM model, the timings [s] and the survey size.
     """
     t0 = time.perf_counter()
-    survey = gm.airborne_survey(n_lines, line_length_m, rng=seed, imu_rate_hz=imu_rate_hz)
+    survey = airborne_survey(n_lines, line_length_m, rng=seed, imu_rate_hz=imu_rate_hz)
     t_sim = time.perf_counter() - t0
-    run = gm.run_survey(survey)
-    a = gm.assess(survey, run, half_wavelength_m=HALF_WAVELENGTH_M)
+    run = run_survey(survey)
+    a = assess(survey, run, half_wavelength_m=HALF_WAVELENGTH_M)
     t_total = time.perf_counter() - t0
     out = {
         "forward_rms_mgal": a.forward_score.rms_mgal,
@@ -102,7 +104,7 @@ def main(
     return out
 
 
-def _print(out: dict[str, Any], survey: gm.Survey, run: gm.SurveyRun, a: gm.Assessment) -> None:
+def _print(out: dict[str, Any], survey: Survey, run: SurveyRun, a: Assessment) -> None:
     sc = survey.scenario
     st = run.stats
     n_lines = len(survey.lines)
@@ -134,10 +136,9 @@ def _print(out: dict[str, Any], survey: gm.Survey, run: gm.SurveyRun, a: gm.Asse
           f"scoring {rest:.1f} s; total {out['seconds_total']:.1f} s")
 
 
-def _plots(survey: gm.Survey, a: gm.Assessment, out: Path) -> list:
+def _plots(survey: Survey, a: Assessment, out: Path) -> list:
     from matplotlib.figure import Figure
 
-    from insgnss import plots
 
     t = a.truth.t
     figs = {}
@@ -182,7 +183,7 @@ def _plots(survey: gm.Survey, a: gm.Assessment, out: Path) -> list:
     ax[-1].set_xlabel("time [s] (grey: survey lines)")
     fig.suptitle("Smoothed disturbance errors, NED, with the smoother's 3 sigma (no level removed)")
     figs["errors_ned"] = fig
-    return plots.save_figures(figs, out)
+    return save_figures(figs, out)
 
 
 def _cli(argv: Sequence[str] | None = None) -> dict[str, Any]:

@@ -32,9 +32,12 @@ from typing import Any
 
 import numpy as np
 
-from insgnss import ekf, report, scenarios
+from insgnss import ekf
+from insgnss.analysis.plots import plot_errors, plot_innovations, plot_trajectory, save_figures
+from insgnss.analysis.report import bias_estimates, navigation_errors, outage_drift, sigma_ned
 from insgnss.imu import DEG_PER_HR, TACTICAL, UG
 from insgnss.measurements import inject_error
+from insgnss.sim.scenarios import Scenario, car_drive
 
 NAME = "loosely_coupled"
 OUTAGES = ((400.0, 460.0), (800.0, 860.0))
@@ -53,7 +56,7 @@ def out_dir_for(name: str, out_dir: str | os.PathLike | None = None) -> Path:
 
 
 def perturbed_start(
-    sc: scenarios.Scenario, config: ekf.FilterConfig, rng: np.random.Generator
+    sc: Scenario, config: ekf.FilterConfig, rng: np.random.Generator
 ) -> tuple[Any, np.ndarray]:
     """Initial state: the truth with a navigation error drawn from the filter's P0.
 
@@ -107,14 +110,14 @@ def main(
         (per outage: window, ``max_horizontal``, ``end_horizontal``,
         ``end_sigma_n`` [m]), ``inside_3sigma`` (share of epochs per block and
         axis), ``nis_mean``, ``n_rejected``, ``bias`` (a
-        :class:`insgnss.report.BiasEstimates` over the last 60 s),
+        :class:`insgnss.analysis.report.BiasEstimates` over the last 60 s),
         ``runtime_s``, ``files``.
     """
     t_start = time.perf_counter()
     outages = [(float(a), float(b)) for a, b in outages if b < duration_s]
     rng = np.random.default_rng(seed)
     # GNSS is simulated throughout; the filter withholds it in the outage windows
-    sc = scenarios.car_drive(duration_s, TACTICAL, imu_rate_hz=100.0, gnss_rate_hz=1.0,
+    sc = car_drive(duration_s, TACTICAL, imu_rate_hz=100.0, gnss_rate_hz=1.0,
                              sigma_r_n=SIGMA_R_N, sigma_v_n=SIGMA_V_N, rng=rng)
     # default layout: NAV15 plus the spec's turn-on biases as random constants (21 states)
     config = ekf.FilterConfig(TACTICAL, closed_loop=True)
@@ -127,12 +130,12 @@ def main(
     )
     filter_s = time.perf_counter() - t_filter
 
-    err = report.navigation_errors(result, sc.truth)
+    err = navigation_errors(result, sc.truth)
     t_settle = float(err.t[0]) + SETTLE_S
     every = err.summary(t0=t_settle)
     gnss_on = err.summary(t0=t_settle, exclude=outages)
-    drift = report.outage_drift(err, outages)
-    t_sig, s_pos, s_vel, s_att = report.sigma_ned(result)
+    drift = outage_drift(err, outages)
+    t_sig, s_pos, s_vel, s_att = sigma_ned(result)
     k_err = np.clip(np.searchsorted(err.t, t_sig), 0, len(err.t) - 1)
     exact = (np.abs(err.t[k_err] - t_sig) < 1e-6) & (t_sig >= t_settle)
     inside = {
@@ -141,7 +144,7 @@ def main(
                            ("attitude", err.att_err_n, s_att))
     }
     t_end = float(result.t_epoch[-1])
-    bias = report.bias_estimates(result, sc.errors, t_end - 60.0, t_end)
+    bias = bias_estimates(result, sc.errors, t_end - 60.0, t_end)
     outage_rows = []
     for d in drift:
         k = int(np.argmin(np.abs(t_sig - d.t_end_sample)))
@@ -164,14 +167,13 @@ def main(
     }
 
     if plot:
-        from insgnss import plots
 
         figs = {
-            "trajectory": plots.plot_trajectory(result, sc.truth, outages),
-            "errors": plots.plot_errors(result, sc.truth, outages, errors=err),
-            "innovations": plots.plot_innovations(result),
+            "trajectory": plot_trajectory(result, sc.truth, outages),
+            "errors": plot_errors(result, sc.truth, outages, errors=err),
+            "innovations": plot_innovations(result),
         }
-        out["files"] = plots.save_figures(figs, out_dir_for(NAME, out_dir))
+        out["files"] = save_figures(figs, out_dir_for(NAME, out_dir))
     out["runtime_s"] = time.perf_counter() - t_start
     out["n_states"] = config.layout.dim
     if verbose:
@@ -179,7 +181,7 @@ def main(
     return out
 
 
-def _print(out: dict[str, Any], sc: scenarios.Scenario, duration_s: float,
+def _print(out: dict[str, Any], sc: Scenario, duration_s: float,
            outages: Sequence[tuple[float, float]]) -> None:
     print(f"Loosely coupled GNSS/INS: simulated {duration_s:.0f} s car drive, {sc.imu.name} IMU "
           f"at 100 Hz, 1 Hz GNSS (noise {SIGMA_R_N[0]}/{SIGMA_R_N[1]}/{SIGMA_R_N[2]} m NED), "

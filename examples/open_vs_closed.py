@@ -42,11 +42,14 @@ from typing import Any
 
 import numpy as np
 
-from insgnss import ekf, report, scenarios
+from insgnss import ekf
+from insgnss.analysis.plots import plot_errors, plot_trajectory, save_figures
+from insgnss.analysis.report import NavigationErrors, navigation_errors
 from insgnss.attitude import rotvec_to_dcm
 from insgnss.errors import NAV15
 from insgnss.imu import CONSUMER_MEMS, TACTICAL, ImuSpec
 from insgnss.measurements import inject_error
+from insgnss.sim.scenarios import Scenario, car_drive
 from insgnss.strapdown import NavSeries
 
 NAME = "open_vs_closed"
@@ -62,20 +65,20 @@ def out_dir_for(name: str, out_dir: str | os.PathLike | None = None) -> Path:
 
 
 def _run(
-    sc: scenarios.Scenario,
+    sc: Scenario,
     imu: ImuSpec,
     nav0: Any,
     initial: ekf.InitialSigmas,
     closed_loop: bool,
     outages: Sequence[tuple[float, float]] = (),
     gates: dict[str, float] | None = None,
-) -> tuple[ekf.FilterResult, report.NavigationErrors]:
+) -> tuple[ekf.FilterResult, NavigationErrors]:
     config = ekf.FilterConfig(imu, layout=NAV15, closed_loop=closed_loop, initial=initial,
                               gates=gates or {})
     P0 = ekf.initial_covariance(sc.truth0, config)
     res = ekf.ErrorStateEKF(nav0, config, P0).run(
         sc.t, sc.dtheta_p, sc.dv_p, sc.measurements, output_every=10, outages=outages)
-    return res, report.navigation_errors(res, sc.truth)
+    return res, navigation_errors(res, sc.truth)
 
 
 def free_solution(res: ekf.FilterResult) -> NavSeries:
@@ -90,7 +93,7 @@ def free_solution(res: ekf.FilterResult) -> NavSeries:
                      rotvec_to_dcm(-x[:, lay["psi_e"]]) @ sol.C_pe)
 
 
-def _row(res: ekf.FilterResult, err: report.NavigationErrors) -> dict[str, Any]:
+def _row(res: ekf.FilterResult, err: NavigationErrors) -> dict[str, Any]:
     s = err.summary()
     return {
         "pos_rms_n": s.pos_rms_n, "pos_rms_3d": float(np.sqrt(np.sum(s.pos_rms_n**2))),
@@ -106,7 +109,7 @@ def case_a(seed: int, duration_s: float = 1200.0,
            outages: Sequence[tuple[float, float]] = OUTAGES_A) -> dict[str, Any]:
     """Tactical IMU: both modes agree (returns the numbers and the runs)."""
     rng = np.random.default_rng(seed)
-    sc = scenarios.car_drive(duration_s, TACTICAL, rng=rng)
+    sc = car_drive(duration_s, TACTICAL, rng=rng)
     initial = ekf.InitialSigmas()
     P0 = ekf.initial_covariance(sc.truth0, ekf.FilterConfig(TACTICAL, initial=initial))
     nav = np.r_[NAV15["dx_e"], NAV15["dv_e"], NAV15["psi_e"]]
@@ -117,7 +120,7 @@ def case_a(seed: int, duration_s: float = 1200.0,
     opened, e_open = _run(sc, TACTICAL, nav0, initial, False, outages)
     # how far the two solutions are apart, and how far the free strapdown drifted
     diff = e_open.pos_err_n - e_closed.pos_err_n
-    free = report.navigation_errors(free_solution(opened), sc.truth)
+    free = navigation_errors(free_solution(opened), sc.truth)
     return {
         "closed": _row(closed, e_closed), "open": _row(opened, e_open),
         "outages": [(float(x), float(y)) for x, y in outages],
@@ -132,7 +135,7 @@ def case_a(seed: int, duration_s: float = 1200.0,
 
 def case_b(seed: int, duration_s: float = 600.0, yaw_error_deg: float = 20.0) -> dict[str, Any]:
     """Consumer MEMS with a 20 deg heading error: open loop fails."""
-    sc = scenarios.car_drive(duration_s, CONSUMER_MEMS, rng=seed + 1000)
+    sc = car_drive(duration_s, CONSUMER_MEMS, rng=seed + 1000)
     initial = ekf.InitialSigmas(position_m=2.0, velocity_mps=0.1, tilt_rad=np.radians(1.0),
                                 yaw_rad=np.radians(yaw_error_deg))
     dx0 = np.zeros(NAV15.dim)
@@ -143,7 +146,7 @@ def case_b(seed: int, duration_s: float = 600.0, yaw_error_deg: float = 20.0) ->
     opened, e_open = _run(sc, CONSUMER_MEMS, nav0, initial, False)
     no_gate = {"gnss_pos": 1.0, "gnss_vel": 1.0}
     ungated, e_ungated = _run(sc, CONSUMER_MEMS, nav0, initial, False, gates=no_gate)
-    free = report.navigation_errors(free_solution(opened), sc.truth)
+    free = navigation_errors(free_solution(opened), sc.truth)
     rc, ro, ru = _row(closed, e_closed), _row(opened, e_open), _row(ungated, e_ungated)
     return {
         "closed": rc, "open": ro, "open_no_gate": ru,
@@ -182,15 +185,14 @@ def main(
     b = case_b(seed, duration_b_s)
     files: list[Path] = []
     if plot:
-        from insgnss import plots
 
         figs = {}
         for tag, case in (("a", a), ("b", b)):
             sc, closed, e_closed, opened, e_open = case["_runs"]
-            figs[f"{tag}_closed_errors"] = plots.plot_errors(closed, sc.truth, errors=e_closed)
-            figs[f"{tag}_open_errors"] = plots.plot_errors(opened, sc.truth, errors=e_open)
-            figs[f"{tag}_open_trajectory"] = plots.plot_trajectory(opened, sc.truth)
-        files = plots.save_figures(figs, out_dir_for(NAME, out_dir))
+            figs[f"{tag}_closed_errors"] = plot_errors(closed, sc.truth, errors=e_closed)
+            figs[f"{tag}_open_errors"] = plot_errors(opened, sc.truth, errors=e_open)
+            figs[f"{tag}_open_trajectory"] = plot_trajectory(opened, sc.truth)
+        files = save_figures(figs, out_dir_for(NAME, out_dir))
     for case in (a, b):
         case.pop("_runs")
     out = {"a": a, "b": b, "files": files, "runtime_s": time.perf_counter() - t0}

@@ -29,30 +29,29 @@ from typing import Any
 
 import numpy as np
 
-from insgnss import plots
 from insgnss.align import level
+from insgnss.analysis.outages import OutageSummary, outage_schedule, score_outages
+from insgnss.analysis.plots import local_ned, save_figures
 from insgnss.ekf import ErrorStateEKF, FilterConfig, FilterResult, InitialSigmas
 from insgnss.errors import StateLayout
 from insgnss.imu import ImuSpec
-from insgnss.io import PosSolution, load_rtklibexplorer_drive
+from insgnss.io.datasets import load_rtklibexplorer_drive
+from insgnss.io.pos import PosSolution
 from insgnss.measurements import Measurement
-from insgnss.realdata import (
+from insgnss.strapdown import NavState
+from insgnss.workflows.realdata import (
     ICM45686,
-    OutageSummary,
     PreparedImu,
     accel_scale_from_standstill,
     course_heading,
     gnss_measurements,
     icm45686_spec,
     nhc_measurements,
-    outage_schedule,
     prepare_imu,
-    score_outages,
     standstill_intervals,
     zaru_measurements,
     zupt_measurements,
 )
-from insgnss.strapdown import NavState
 
 NAME = "real_drive"
 DEG = np.pi / 180.0
@@ -213,10 +212,10 @@ def track_figure(r: DriveRun):
     from matplotlib.figure import Figure
 
     g = r.gnss
-    fix = plots.local_ned(g.r_e, g.r_e[0])
+    fix = local_ned(g.r_e, g.r_e[0])
     nav = r.result.nav
     ant = nav.r_e + np.einsum("nij,j->ni", nav.C_pe, r.lever_arm_p)
-    d = plots.local_ned(ant, g.r_e[0])
+    d = local_ned(ant, g.r_e[0])
     fig = Figure(figsize=(8.0, 7.0), layout="constrained")
     ax = fig.add_subplot()
     ax.plot(fix[:, 1], fix[:, 0], color="0.6", lw=3.0, label="RTK fixes")
@@ -260,7 +259,7 @@ def main(
         Write ``track.png`` into ``out_dir`` (:func:`out_dir_for`).
     **options
         Any other :class:`DriveSetup` field (e.g. ``until_s=200.0``); ``imu``
-        may also be a dict of :func:`insgnss.realdata.icm45686_spec` arguments.
+        may also be a dict of :func:`insgnss.workflows.realdata.icm45686_spec` arguments.
     """
     if isinstance(options.get("imu"), dict):
         options["imu"] = icm45686_spec(**options["imu"])
@@ -278,7 +277,7 @@ def main(
     print(s.table(r.t0))
     files = []
     if plot:
-        files = plots.save_figures({"track": track_figure(r)}, out_dir_for(out_dir))
+        files = save_figures({"track": track_figure(r)}, out_dir_for(out_dir))
         print(f"wrote {files[0]}")
     out = {
         "horizontal_rms_m": s.horizontal_rms_m,

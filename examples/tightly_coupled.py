@@ -12,7 +12,7 @@ highest satellites.
 The same observables go through the same filter object twice:
 
 - **loosely coupled**: a weighted least-squares single-point solution per epoch
-  (:func:`insgnss.tight.single_point`), fed as GnssPosition / GnssVelocity with
+  (:func:`insgnss.gnss.spp.single_point`), fed as GnssPosition / GnssVelocity with
   its least-squares covariance; with fewer than 4 satellites there is no
   solution and the INS coasts;
 - **tightly coupled**: one Pseudorange and one RangeRate per satellite, 17
@@ -41,10 +41,14 @@ from typing import Any
 
 import numpy as np
 
-from insgnss import ekf, tight
+from insgnss import ekf
 from insgnss.errors import NAV15
+from insgnss.gnss.spp import point_measurements, single_point
+from insgnss.gnss.tight import OCXO, TCXO, build_measurements, tight_filter
 from insgnss.imu import INDUSTRIAL
 from insgnss.measurements import inject_error
+from insgnss.sim.gnss import VisibilityWindow
+from insgnss.sim.scenarios import drive_scenario
 
 NAME = "tightly_coupled"
 TWO_SATS = (100.0, 160.0)  #: stretch with PRNs 10 and 11 only [s]
@@ -105,22 +109,22 @@ def main(
         bias [m] and drift [m/s] at the end), ``runtime_s``, ``files``.
     """
     t_start = time.perf_counter()
-    clock_model = {"TCXO": tight.TCXO, "OCXO": tight.OCXO}[clock]
-    windows = [tight.VisibilityWindow(*TWO_SATS, TWO_PRNS),
-               tight.VisibilityWindow(*THREE_SATS, 3)]
-    ts = tight.drive_scenario(duration_s, INDUSTRIAL, imu_rate_hz=imu_rate_hz, rng=seed,
+    clock_model = {"TCXO": TCXO, "OCXO": OCXO}[clock]
+    windows = [VisibilityWindow(*TWO_SATS, TWO_PRNS),
+               VisibilityWindow(*THREE_SATS, 3)]
+    ts = drive_scenario(duration_s, INDUSTRIAL, imu_rate_hz=imu_rate_hz, rng=seed,
                               clock=clock_model, windows=windows, slow_error_m=slow_error_m)
     sc, obs, lever = ts.scenario, ts.obs, ts.sim.lever_arm_p
 
     # loosely coupled: least-squares fixes (none with < 4 satellites); epoch 0 is the start
-    sol = tight.single_point(obs, ts.ephemerides)
-    loose_meas = tight.point_measurements(sol, lever, start=1)
+    sol = single_point(obs, ts.ephemerides)
+    loose_meas = point_measurements(sol, lever, start=1)
     # tightly coupled: geometry at the LS fix, held through the stretches without one
     r_approx = sol.r_e.copy()
     for k in range(len(r_approx)):
         if not sol.valid_r[k]:
             r_approx[k] = r_approx[k - 1] if k else ts.sim.r_ant_e[0]
-    tm = tight.build_measurements(obs, ts.ephemerides, r_approx, lever_arm_p=lever)
+    tm = build_measurements(obs, ts.ephemerides, r_approx, lever_arm_p=lever)
 
     # the same initial error for both: drawn from the filter's own P0 (navigation part)
     rng = np.random.default_rng(10_000 + seed)
@@ -135,7 +139,7 @@ def main(
     t0 = time.perf_counter()
     results["loose"] = ekf.ErrorStateEKF(nav0, cfg).run(sc.t, sc.dtheta_p, sc.dv_p, loose_meas)
     t1 = time.perf_counter()
-    kf = tight.tight_filter(nav0, INDUSTRIAL, tm.by_epoch[0], clock=clock_model, layout=NAV15,
+    kf = tight_filter(nav0, INDUSTRIAL, tm.by_epoch[0], clock=clock_model, layout=NAV15,
                             initial=INITIAL)
     results["tight"] = kf.run(sc.t, sc.dtheta_p, sc.dv_p, tm.flat(1))
     t2 = time.perf_counter()

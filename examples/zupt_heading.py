@@ -38,11 +38,14 @@ from typing import Any
 
 import numpy as np
 
-from insgnss import align, ekf, report, scenarios
-from insgnss import simulate as sim
+from insgnss import align, ekf
+from insgnss.analysis.plots import plot_errors, plot_innovations, plot_trajectory, save_figures
+from insgnss.analysis.report import navigation_errors, sigma_ned
 from insgnss.errors import NAV15
 from insgnss.imu import INDUSTRIAL
 from insgnss.measurements import Heading, ZeroAngularRate, ZeroVelocity, inject_error, wrap_angle
+from insgnss.sim.scenarios import car_drive
+from insgnss.sim.trajectory import Trajectory, accelerate, cruise, rest, turn
 
 NAME = "zupt_heading"
 VIBRATION_MPS2 = 0.5  #: amplitude of the vibration felt while moving [m/s^2]
@@ -60,16 +63,16 @@ def out_dir_for(name: str, out_dir: str | os.PathLike | None = None) -> Path:
     return Path(base) / name if base else Path("out") / name
 
 
-def stop_and_go(n_blocks: int) -> sim.Trajectory:
+def stop_and_go(n_blocks: int) -> Trajectory:
     """20 s at rest, then ``n_blocks`` of: accelerate to 10 m/s, drive, turn 90 deg
     (alternating to the right twice and to the left twice), drive, brake, stop 8 s."""
-    segs = [sim.rest(20.0)]
+    segs = [rest(20.0)]
     for k in range(n_blocks):
         sign = 1.0 if k % 4 in (0, 1) else -1.0
-        segs += [sim.accelerate(8.0, 10.0), sim.cruise(12.0),
-                 sim.turn(6.0, sign * np.pi / 2), sim.cruise(8.0),
-                 sim.accelerate(8.0, -10.0), sim.rest(8.0)]
-    return sim.Trajectory.from_segments(np.radians(48.78), np.radians(9.18), 300.0, 0.0,
+        segs += [accelerate(8.0, 10.0), cruise(12.0),
+                 turn(6.0, sign * np.pi / 2), cruise(8.0),
+                 accelerate(8.0, -10.0), rest(8.0)]
+    return Trajectory.from_segments(np.radians(48.78), np.radians(9.18), 300.0, 0.0,
                                         np.radians(30.0), segs, vehicle="car")
 
 
@@ -89,7 +92,7 @@ def simulate(seed: int, n_blocks: int = 12) -> dict[str, Any]:
     """The drive, the IMU data with vibration, the standstill flags and the magnetometer."""
     rng = np.random.default_rng(seed)
     traj = stop_and_go(n_blocks)
-    sc = scenarios.car_drive(traj.t_end - traj.t_start, INDUSTRIAL, imu_rate_hz=100.0,
+    sc = car_drive(traj.t_end - traj.t_start, INDUSTRIAL, imu_rate_hz=100.0,
                              trajectory=traj, rng=rng)
     t_imu = np.concatenate([[sc.truth0.t], sc.t])
     truth = sc.truth(sc.t)
@@ -167,8 +170,8 @@ def main(
     for name, meas in (("zupt", stops), ("zupt_heading", stops + heading)):
         res = ekf.ErrorStateEKF(nav0, config, P0).run(sc.t, sc.dtheta_p, d["dv_p"], meas,
                                                      output_every=10, store_smoother=True)
-        err = report.navigation_errors(res, sc.truth)
-        _, _, _, s_att = report.sigma_ned(res)
+        err = navigation_errors(res, sc.truth)
+        _, _, _, s_att = sigma_ned(res)
         yaw_err = err.euler_err[:, 2]
         runs[name] = {
             "yaw_sigma_end_deg": float(np.degrees(s_att[-1, 2])),
@@ -188,14 +191,13 @@ def main(
            "yaw_err_init_deg": float(np.degrees(wrap_angle((nav0.euler - sc.truth0.euler)[2]))),
            **runs, "files": []}
     if plot:
-        from insgnss import plots
 
         figs = {}
         for name, (res, err) in results.items():
-            figs[f"{name}_errors"] = plots.plot_errors(res, sc.truth, (), errors=err)
-            figs[f"{name}_trajectory"] = plots.plot_trajectory(res, sc.truth, ())
-        figs["zupt_heading_innovations"] = plots.plot_innovations(results["zupt_heading"][0])
-        out["files"] = plots.save_figures(figs, out_dir_for(NAME, out_dir))
+            figs[f"{name}_errors"] = plot_errors(res, sc.truth, (), errors=err)
+            figs[f"{name}_trajectory"] = plot_trajectory(res, sc.truth, ())
+        figs["zupt_heading_innovations"] = plot_innovations(results["zupt_heading"][0])
+        out["files"] = save_figures(figs, out_dir_for(NAME, out_dir))
     out["runtime_s"] = time.perf_counter() - t0
     if verbose:
         _print(out)

@@ -8,12 +8,15 @@ from functools import lru_cache
 import numpy as np
 from scipy.stats import chi2
 
-from insgnss import ekf, scenarios
-from insgnss import simulate as sim
+from insgnss import ekf
 from insgnss.attitude import dcm_to_rotvec
 from insgnss.errors import NAV15, StateLayout
 from insgnss.imu import TACTICAL, ImuSpec
 from insgnss.measurements import inject_error
+from insgnss.sim.gnss import simulate_gnss
+from insgnss.sim.imu_errors import corrupt_imu
+from insgnss.sim.scenarios import drive_segments, fix_measurements
+from insgnss.sim.trajectory import Trajectory, imu_increments
 
 DURATION = 300.0
 RATE = 50.0
@@ -27,11 +30,11 @@ INITIAL = ekf.InitialSigmas(position_m=1.0, velocity_mps=0.1, tilt_rad=np.radian
 
 @lru_cache(maxsize=1)
 def trajectory_and_exact():
-    traj = sim.Trajectory.from_segments(
+    traj = Trajectory.from_segments(
         np.radians(48.78), np.radians(9.18), 300.0, 0.0, np.radians(30.0),
-        scenarios.drive_segments(DURATION), vehicle="car")
+        drive_segments(DURATION), vehicle="car")
     t_imu = np.arange(int(DURATION * RATE) + 1) / RATE
-    exact = sim.imu_increments(traj, t_imu)
+    exact = imu_increments(traj, t_imu)
     return traj, t_imu, exact
 
 
@@ -49,11 +52,11 @@ def one_run(seed: int, imu: ImuSpec = TACTICAL, *, r_scale: float = 1.0,
             layout: StateLayout = NAV15) -> Run:
     traj, t_imu, exact = trajectory_and_exact()
     rng = np.random.default_rng(seed)
-    meas_imu = sim.corrupt_imu(exact.dtheta_p, exact.dv_p, t_imu, imu, rng)
+    meas_imu = corrupt_imu(exact.dtheta_p, exact.dv_p, t_imu, imu, rng)
     t_gnss = np.arange(1.0, DURATION + 1e-9, 1.0)
-    gnss = sim.simulate_gnss(traj, t_gnss, lever_arm_p=LEVER, sigma_r_n=SIG_R, sigma_v_n=SIG_V,
+    gnss = simulate_gnss(traj, t_gnss, lever_arm_p=LEVER, sigma_r_n=SIG_R, sigma_v_n=SIG_V,
                              rng=rng, outages=[OUTAGE] if outage else ())
-    meas = scenarios.gnss_measurements(gnss)
+    meas = fix_measurements(gnss)
     if r_scale != 1.0:
         from insgnss.measurements import GnssPosition, GnssVelocity
 

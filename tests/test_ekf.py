@@ -10,7 +10,6 @@ import pytest
 
 from _mc import OUTAGE, consistency, is_consistent, one_run
 from insgnss import earth, ekf
-from insgnss import simulate as sim
 from insgnss.attitude import dcm_to_rotvec
 from insgnss.errors import NAV15, NAV21
 from insgnss.imu import CONSUMER_MEMS, TACTICAL
@@ -22,6 +21,9 @@ from insgnss.measurements import (
     ZeroVelocity,
     inject_error,
 )
+from insgnss.sim.gnss import simulate_gnss
+from insgnss.sim.imu_errors import corrupt_imu
+from insgnss.sim.trajectory import Trajectory, accelerate, cruise, imu_increments, turn
 from insgnss.strapdown import NavState
 
 # The Monte Carlo truth IMU is TACTICAL with its turn-on biases, and the filter carries
@@ -121,13 +123,13 @@ def test_open_and_closed_loop_agree_on_small_errors():
     within 1 m and 0.1 deg of the truth, where the neglected second-order terms
     (|psi| |dv|, |psi|^2 |f| / 2 ~ 1e-5 m/s^2) change the estimate by far less than
     its sigma. Tolerance: 5 % of the position sigma (~2.5 cm) and of the velocity sigma."""
-    traj = sim.Trajectory.from_segments(
+    traj = Trajectory.from_segments(
         np.radians(48.0), np.radians(11.0), 500.0, 10.0, 0.5,
-        [sim.cruise(10.0), sim.turn(20.0, 1.0), sim.accelerate(15.0, 5.0), sim.cruise(15.0)])
+        [cruise(10.0), turn(20.0, 1.0), accelerate(15.0, 5.0), cruise(15.0)])
     t = np.arange(0, 60.0 + 1e-9, 0.01)
-    exact = sim.imu_increments(traj, t)
-    meas_imu = sim.corrupt_imu(exact.dtheta_p, exact.dv_p, t, IMU, 3)
-    gnss = sim.simulate_gnss(traj, np.arange(1.0, 60.01, 1.0), sigma_r_n=0.5, sigma_v_n=0.03,
+    exact = imu_increments(traj, t)
+    meas_imu = corrupt_imu(exact.dtheta_p, exact.dv_p, t, IMU, 3)
+    gnss = simulate_gnss(traj, np.arange(1.0, 60.01, 1.0), sigma_r_n=0.5, sigma_v_n=0.03,
                              rng=4)
     meas = [GnssPosition(a, b, c) for a, b, c in zip(gnss.t, gnss.r_e, gnss.cov_r_e, strict=True)]
     meas += [GnssVelocity(a, b, c) for a, b, c in zip(gnss.t, gnss.v_e, gnss.cov_v_e, strict=True)]
@@ -157,10 +159,10 @@ def test_static_mems_with_zupt():
     heading updates (MEMS gyros cannot see the Earth rate through their bias) and does
     with them."""
     lat, lon, h = np.radians(52.0), np.radians(13.0), 40.0
-    traj = sim.Trajectory.stationary(lat, lon, h, 600.0, roll=0.02, pitch=-0.01, yaw=1.0)
+    traj = Trajectory.stationary(lat, lon, h, 600.0, roll=0.02, pitch=-0.01, yaw=1.0)
     t = np.arange(0, 600.0 + 1e-9, 0.02)  # 50 Hz
-    exact = sim.imu_increments(traj, t)
-    m = sim.corrupt_imu(exact.dtheta_p, exact.dv_p, t, CONSUMER_MEMS, 11)
+    exact = imu_increments(traj, t)
+    m = corrupt_imu(exact.dtheta_p, exact.dv_p, t, CONSUMER_MEMS, 11)
     truth0 = traj.state(0.0)
     rng = np.random.default_rng(12)
     stamps = np.arange(1.0, 600.01, 1.0)
@@ -211,8 +213,8 @@ def test_outliers_rejected():
 
     traj, t_imu, exact = trajectory_and_exact()
     r2 = np.random.default_rng(5)
-    meas_imu = sim.corrupt_imu(exact.dtheta_p, exact.dv_p, t_imu, IMU, r2)
-    gnss = sim.simulate_gnss(traj, np.arange(1.0, t_imu[-1] + 1e-9, 1.0), lever_arm_p=LEVER,
+    meas_imu = corrupt_imu(exact.dtheta_p, exact.dv_p, t_imu, IMU, r2)
+    gnss = simulate_gnss(traj, np.arange(1.0, t_imu[-1] + 1e-9, 1.0), lever_arm_p=LEVER,
                              sigma_r_n=SIG_R, sigma_v_n=SIG_V, rng=r2)
     n = len(gnss.t)
     bad = rng.choice(n, size=n // 20, replace=False)
@@ -252,12 +254,12 @@ def test_outliers_rejected():
 
 def test_step_api_equals_run():
     """predict/update by hand gives what run() gives (same code path)."""
-    traj = sim.Trajectory.from_segments(np.radians(45.0), 0.1, 100.0, 5.0, 0.3,
-                                        [sim.cruise(5.0), sim.turn(5.0, 0.5)])
+    traj = Trajectory.from_segments(np.radians(45.0), 0.1, 100.0, 5.0, 0.3,
+                                        [cruise(5.0), turn(5.0, 0.5)])
     t = np.arange(0, 10.0 + 1e-9, 0.01)
-    exact = sim.imu_increments(traj, t)
-    m = sim.corrupt_imu(exact.dtheta_p, exact.dv_p, t, IMU, 1)
-    gnss = sim.simulate_gnss(traj, np.arange(1.0, 10.01, 1.0), rng=2)
+    exact = imu_increments(traj, t)
+    m = corrupt_imu(exact.dtheta_p, exact.dv_p, t, IMU, 1)
+    gnss = simulate_gnss(traj, np.arange(1.0, 10.01, 1.0), rng=2)
     meas = [GnssPosition(a, b, c) for a, b, c in zip(gnss.t, gnss.r_e, gnss.cov_r_e, strict=True)]
     cfg = ekf.FilterConfig(IMU)
     nav0 = traj.state(0.0)

@@ -21,9 +21,17 @@ import pytest
 
 matplotlib.use("Agg")
 
-from insgnss import ekf, plots, scenarios  # noqa: E402
+from insgnss import ekf
+from insgnss.analysis.plots import (
+    local_ned,
+    plot_errors,
+    plot_innovations,
+    plot_trajectory,
+    save_figures,
+)
 from insgnss.imu import INDUSTRIAL, TACTICAL  # noqa: E402
 from insgnss.measurements import GnssPosition, Heading, ZeroVelocity  # noqa: E402
+from insgnss.sim.scenarios import car_drive
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 GNSS_SIGMA_N = np.array([0.5, 0.5, 1.0])  # the scenarios' GNSS position noise [m]
@@ -155,7 +163,7 @@ def _check_files(files, out, n):
 @pytest.fixture(scope="module")
 def short_run():
     """60 s of the car drive with every kind of measurement and one outlier."""
-    sc = scenarios.car_drive(60.0, TACTICAL, rng=3)
+    sc = car_drive(60.0, TACTICAL, rng=3)
     truth = sc.truth(np.array([20.0, 30.0]))
     outlier = GnssPosition(30.0, truth.r_e[1] + 100.0, 1.0)  # 100 m off: rejected
     meas = [*sc.measurements, ZeroVelocity(5.0), ZeroVelocity(6.0),
@@ -170,26 +178,26 @@ def short_run():
 def test_plot_functions(short_run, tmp_path):
     sc, res = short_run
     assert res.n_rejected("gnss_pos") == 1
-    fig = plots.plot_trajectory(res, sc.truth)
+    fig = plot_trajectory(res, sc.truth)
     assert len(fig.axes) == 1
-    fig = plots.plot_errors(res, sc.truth)
+    fig = plot_errors(res, sc.truth)
     assert len(fig.axes) == 9
     assert len(fig.axes[0].collections) == 1  # the envelope
-    fig = plots.plot_innovations(res)
+    fig = plot_innovations(res)
     assert len(fig.axes) == len(res.innovations) == 4  # gnss_pos, gnss_vel, zupt, heading
     assert [ax.get_ylabel().split()[0] for ax in fig.axes] == list(res.innovations)
-    paths = plots.save_figures({"innov": fig}, tmp_path / "figs")
+    paths = save_figures({"innov": fig}, tmp_path / "figs")
     assert paths[0].exists() and paths[0].stat().st_size > 10_000
     # a NavSeries alone and a result without the full covariance work too
-    assert len(plots.plot_trajectory(res.nav).axes) == 1
+    assert len(plot_trajectory(res.nav).axes) == 1
     approx = ekf.FilterResult(**{**res.__dict__, "smoother": None})
-    assert len(plots.plot_errors(approx, sc.truth, ()).axes) == 9
+    assert len(plot_errors(approx, sc.truth, ()).axes) == 9
 
 
 def test_local_ned_offsets():
-    sc = scenarios.car_drive(30.0, TACTICAL, rng=0)
+    sc = car_drive(30.0, TACTICAL, rng=0)
     tr = sc.truth(np.array([0.0, 20.0]))
-    d = plots.local_ned(tr.r_e)
+    d = local_ned(tr.r_e)
     assert np.all(d[0] == 0.0)
     # within 20 s the car rests 10 s, then accelerates along 30 deg heading
     heading = np.arctan2(d[1, 1], d[1, 0])

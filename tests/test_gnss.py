@@ -24,7 +24,8 @@ import pytest
 from scipy.optimize import brentq
 
 from insgnss.earth import geodetic_to_ecef
-from insgnss.gnss import (
+from insgnss.gnss.rinex import read_rinex_nav, read_rinex_obs
+from insgnss.gnss.satellites import (
     C_LIGHT,
     F_REL,
     MU_GPS,
@@ -32,15 +33,13 @@ from insgnss.gnss import (
     Ephemeris,
     EphemerisTable,
     elevation_azimuth,
-    gps_week_tow,
-    nominal_constellation,
     pseudorange_model,
     range_rate_model,
-    read_rinex_nav,
-    read_rinex_obs,
     satellite_states,
     signal_geometry,
 )
+from insgnss.gnss.time import gps_week_tow
+from insgnss.sim.gnss import nominal_constellation
 
 # ---------------------------------------------------------------------------
 # Reference data

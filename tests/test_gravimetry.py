@@ -5,7 +5,7 @@ The short survey (two 15 km lines at 70 m/s and 2500 m, 15.6 minutes of flight,
 50 Hz IMU, 10 Hz GNSS with 2 cm noise) takes about 20 s to filter and smooth.
 Scores are on the line epochs, with one level constant removed (the mean of
 estimate minus truth: what a ground tie or crossover adjustment does); see
-:mod:`insgnss.gravimetry` for why the constant is not separable from the
+:mod:`insgnss.workflows.gravimetry` for why the constant is not separable from the
 accelerometer bias.
 """
 
@@ -15,10 +15,20 @@ import numpy as np
 import pytest
 
 from insgnss import earth
-from insgnss import gravimetry as gm
-from insgnss import gravity_field as gf
 from insgnss.errors import GRAV18
-from insgnss.imu import MGAL
+from insgnss.imu import GRAVIMETRY_IMU, MGAL
+from insgnss.sim.airborne import airborne_survey, survey_segments
+from insgnss.sim.gravity_field import (
+    G_NEWTON,
+    FieldSum,
+    PointMasses,
+    Prisms,
+    disturbance_ned,
+    field_statistics,
+    random_point_masses,
+)
+from insgnss.workflows.gravimetry import filter_imu_model, gravity_output, line_mask, lowpass
+from insgnss.workflows.survey_study import assess, run_survey
 
 LAT0, LON0 = np.radians(47.8), np.radians(11.2)
 
@@ -31,7 +41,7 @@ def _ned_to_e(lat, lon, v_n):
 
 
 def test_point_mass_field_is_the_gradient_of_its_potential():
-    pm = gf.random_point_masses(LAT0, LON0, n=12, rng=3)
+    pm = random_point_masses(LAT0, LON0, n=12, rng=3)
     r = earth.geodetic_to_ecef(LAT0 + np.array([0.0, 1e-3, -2e-3]),
                                LON0 + np.array([0.0, 2e-3, 1e-3]), np.array([2500.0, 3000.0, 0.0]))
     a = pm.attraction(r)
@@ -50,16 +60,16 @@ def test_point_mass_field_is_the_gradient_of_its_potential():
 
 
 def test_point_mass_on_axis_is_newton():
-    pm = gf.PointMasses.from_geodetic([LAT0], [LON0], [4000.0], [2e14])
+    pm = PointMasses.from_geodetic([LAT0], [LON0], [4000.0], [2e14])
     r = earth.geodetic_to_ecef(LAT0, LON0, 2500.0)[None]
-    ned = gf.disturbance_ned(pm, r)[0]
-    assert ned[2] == pytest.approx(gf.G_NEWTON * 2e14 / 6500.0**2, rel=1e-12)
+    ned = disturbance_ned(pm, r)[0]
+    assert ned[2] == pytest.approx(G_NEWTON * 2e14 / 6500.0**2, rel=1e-12)
     assert np.abs(ned[:2]).max() < 1e-12 * ned[2]
 
 
 def test_prism_matches_potential_and_discretisation():
     b = np.array([[-1500.0, 2500.0, -800.0, 1200.0, 1000.0, 3000.0]])
-    pr = gf.Prisms((LAT0, LON0, 0.0), b, np.array([250.0]))
+    pr = Prisms((LAT0, LON0, 0.0), b, np.array([250.0]))
     r0, Cne = earth.geodetic_to_ecef(LAT0, LON0, 0.0), earth.C_ne(LAT0, LON0)
     obs = r0 + np.array([[300.0, -2000.0, -2500.0], [6000.0, 3000.0, -2000.0],
                          [0.0, 0.0, -100.0], [-20e3, 15e3, -2500.0]]) @ Cne.T
@@ -74,9 +84,9 @@ def test_prism_matches_potential_and_discretisation():
                   for lo, hi, m in ((-1500, 2500, 40), (-800, 1200, 20), (1000, 3000, 20)))
     N, E, D = np.meshgrid(n_, e_, d_, indexing="ij")
     cells = r0 + np.stack([N.ravel(), E.ravel(), D.ravel()], 1) @ Cne.T
-    pm = gf.PointMasses(cells, np.full(len(cells), 250.0 * 100.0**3))
+    pm = PointMasses(cells, np.full(len(cells), 250.0 * 100.0**3))
     assert np.abs(pm.attraction(obs) - a).max() < 2e-3 * np.abs(a).max()
-    both = gf.FieldSum((pr, pm))
+    both = FieldSum((pr, pm))
     assert np.allclose(both(obs), pr(obs) + pm(obs), rtol=1e-14, atol=0.0)
     assert np.allclose(both.potential(obs), pr.potential(obs) + pm.potential(obs), rtol=1e-14)
     with pytest.raises(ValueError, match="above the tops"):
@@ -84,15 +94,15 @@ def test_prism_matches_potential_and_discretisation():
 
 
 def test_random_field_statistics():
-    pm = gf.random_point_masses(LAT0, LON0, rms_mgal=20.0, rng=0)
-    st = gf.field_statistics(pm, LAT0, LON0)
+    pm = random_point_masses(LAT0, LON0, rms_mgal=20.0, rng=0)
+    st = field_statistics(pm, LAT0, LON0)
     # scaled to 20 mGal on a 41 x 41 grid; the statistics use a 241 x 241 one
     assert st.sigma_down / MGAL == pytest.approx(20.0, rel=0.05)
     # wavelengths of a few km to tens of km: correlation distance of order 10 km
     assert 5e3 < st.corr_distance_m < 40e3
     assert st.autocorrelation[0] == pytest.approx(1.0)
     with pytest.raises(ValueError, match="radians"):
-        gf.PointMasses.from_geodetic([47.8], [11.2], [1000.0], [1e12])
+        PointMasses.from_geodetic([47.8], [11.2], [1000.0], [1e12])
 
 
 # --- low-pass ----------------------------------------------------------------------------
@@ -103,12 +113,12 @@ def test_lowpass_half_amplitude_at_the_resolution():
     v, half = 70.0, 2000.0
     fc = v / (2 * half)
     for f, gain in ((0.1 * fc, 1.0), (fc, 0.5), (3 * fc, 0.0)):
-        y = gm.lowpass(np.sin(2 * np.pi * f * t), t, half, v)
+        y = lowpass(np.sin(2 * np.pi * f * t), t, half, v)
         mid = slice(len(t) // 4, 3 * len(t) // 4)
         amp = np.sqrt(2.0 * np.mean(y[mid] ** 2))
         assert amp == pytest.approx(gain, abs=0.01)
     with pytest.raises(ValueError, match="uniformly"):
-        gm.lowpass(np.ones(5), [0.0, 1.0, 2.5, 3.0, 4.0], half, v)
+        lowpass(np.ones(5), [0.0, 1.0, 2.5, 3.0, 4.0], half, v)
 
 
 # --- the survey -----------------------------------------------------------------------
@@ -118,9 +128,9 @@ SEED = 0
 
 @pytest.fixture(scope="module")
 def survey():
-    sv = gm.airborne_survey(2, 15e3, rng=SEED, imu_rate_hz=50.0)
-    run = gm.run_survey(sv)
-    return sv, run, gm.assess(sv, run)
+    sv = airborne_survey(2, 15e3, rng=SEED, imu_rate_hz=50.0)
+    run = run_survey(sv)
+    return sv, run, assess(sv, run)
 
 
 def test_survey_geometry(survey):
@@ -133,7 +143,7 @@ def test_survey_geometry(survey):
     # the truth really is in the simulated accelerometers: the specific force minus
     # the one of the same motion under normal gravity is minus the disturbance
     traj = sv.scenario.trajectory
-    segs, _ = gm.survey_segments(2, 15e3)
+    segs, _ = survey_segments(2, 15e3)
     plain = type(traj).from_segments(LAT0, LON0, 2500.0, 70.0, 0.0, segs, vehicle="aircraft")
     t = a.truth.t[a.mask][::500]
     k = traj.kinematics(t)
@@ -172,7 +182,7 @@ def test_error_within_smoother_3_sigma(survey):
 
 def test_horizontal_components_reported_with_sigmas(survey):
     _, run, a = survey
-    g = gm.gravity_output(run.smoothed)
+    g = gravity_output(run.smoothed)
     assert g.ned.shape == g.sigma_ned.shape == (len(run.smoothed.t), 3)
     # the deflections are estimated, with honest (larger) sigmas: tilt and horizontal
     # gravity are the same signal in straight flight
@@ -188,11 +198,11 @@ def test_horizontal_components_reported_with_sigmas(survey):
 
 def test_no_disturbance_stays_within_3_sigma_of_zero(survey):
     _, run, _ = survey
-    zero = gf.PointMasses(np.zeros((0, 3)), np.zeros(0))
-    sv0 = gm.airborne_survey(1, 15e3, rng=SEED + 1, imu_rate_hz=50.0, field=zero)
-    run0 = gm.run_survey(sv0, gravity=run.gravity)  # the same GM model as with the field
-    g = gm.gravity_output(run0.smoothed)
-    m = gm.line_mask(g.t, sv0.lines)
+    zero = PointMasses(np.zeros((0, 3)), np.zeros(0))
+    sv0 = airborne_survey(1, 15e3, rng=SEED + 1, imu_rate_hz=50.0, field=zero)
+    run0 = run_survey(sv0, gravity=run.gravity)  # the same GM model as with the field
+    g = gravity_output(run0.smoothed)
+    m = line_mask(g.t, sv0.lines)
     assert np.mean(np.abs(g.down[m]) < 3.0 * g.sigma_down[m]) >= 0.95
     assert np.mean(np.all(np.abs(g.ned) < 3.0 * g.sigma_ned, axis=1)) >= 0.95
     # and the estimate is small in absolute terms: the level ambiguity with the
@@ -201,8 +211,8 @@ def test_no_disturbance_stays_within_3_sigma_of_zero(survey):
 
 
 def test_filter_imu_model_keeps_prior_and_drift():
-    spec = gm.GRAVIMETRY_IMU
-    f = gm.filter_imu_model(spec)
+    spec = GRAVIMETRY_IMU
+    f = filter_imu_model(spec)
     for a, b in ((f.accel_bias_total_sigma, spec.accel_bias_total_sigma),
                  (f.gyro_bias_total_sigma, spec.gyro_bias_total_sigma),
                  (2 * f.accel_bias_sigma**2 / f.accel_bias_tau,

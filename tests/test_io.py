@@ -14,8 +14,24 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import insgnss.io as io
 from insgnss.attitude import euler_to_dcm
+from insgnss.io.datasets import (
+    DRIVE_GEOID_UNDULATION_M,
+    Drive,
+    data_path,
+    load_rtklibexplorer_drive,
+)
+from insgnss.io.imu_csv import (
+    ImuIncrementLog,
+    ImuLog,
+    read_imu_csv,
+    read_rtklibexplorer_imu,
+    write_imu_csv,
+)
+from insgnss.io.pos import read_pos
+from insgnss.mounting import Mounting
+
+DRIVE_IMU = "drive_0708_imu_gpst.csv.gz"
 
 A_WGS84 = 6378137.0
 E2_WGS84 = (1 / 298.257223563) * (2 - 1 / 298.257223563)
@@ -23,7 +39,7 @@ DEG = np.pi / 180
 
 
 def _lines(name: str) -> list[str]:
-    return gzip.decompress(io.data_path(name).read_bytes()).decode().splitlines()
+    return gzip.decompress(data_path(name).read_bytes()).decode().splitlines()
 
 
 def _gps_seconds(date: str, clock: str) -> float:
@@ -64,13 +80,13 @@ def imu_lines() -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def drive() -> io.Drive:
-    return io.load_rtklibexplorer_drive()
+def drive() -> Drive:
+    return load_rtklibexplorer_drive()
 
 
 @pytest.fixture(scope="module")
-def imu_keep() -> io.ImuLog:
-    return io.read_rtklibexplorer_imu(repeated="keep")
+def imu_keep() -> ImuLog:
+    return read_rtklibexplorer_imu(data_path(DRIVE_IMU), repeated="keep")
 
 
 POS_HEADER = (
@@ -85,13 +101,13 @@ POS_HEADER = (
 
 
 def test_shipped_files_are_inside_the_package():
-    pkg = Path(io.__file__).resolve().parent / "data"
+    pkg = data_path(DRIVE_IMU).parent
     for name in ("gnss_1934_sf.pos.gz", "drive_0708_imu_gpst.csv.gz", "LICENSE.rtklibexplorer"):
-        assert io.data_path(name).parent == pkg
+        assert data_path(name).parent == pkg
     assert "BSD 3-Clause" in (pkg / "LICENSE.rtklibexplorer").read_text()
     assert "8235ee6" in (pkg / "README.md").read_text()
     with pytest.raises(ValueError, match="imu_1934.csv"):
-        io.data_path("imu_1934.csv")
+        data_path("imu_1934.csv")
 
 
 # --------------------------------------------------------------------------------------
@@ -122,7 +138,7 @@ def test_pos_sample_row_position_covariance_velocity(drive, pos_lines):
     k = next(i for i, ln in enumerate(data) if float(ln.split()[5]) == 2.0)  # a float epoch
     f = [float(x) for x in data[k].split()[2:]]
     lat, lon = f[0] * DEG, f[1] * DEG
-    h = f[2] + io.DRIVE_GEOID_UNDULATION_M  # file heights are MSL; N = -17 m
+    h = f[2] + DRIVE_GEOID_UNDULATION_M  # file heights are MSL; N = -17 m
     sol = drive.gnss
     assert sol.height_datum == "msl"
     assert sol.lat[k] == pytest.approx(lat, abs=1e-15)
@@ -156,7 +172,7 @@ def test_pos_signed_square_root_covariances_enu_to_ned(tmp_path):
     sdv = [0.03, 0.02, 0.04, 0.01, -0.02, 0.015]
     row = "2025/07/08 19:34:18.499 40.0 -105.0 1600.0 1 20 " + " ".join(map(str, sd))
     row += " 0.0 3.5 1.0 2.0 0.5 " + " ".join(map(str, sdv))
-    sol = io.read_pos(_write_pos(tmp_path, [row]))
+    sol = read_pos(_write_pos(tmp_path, [row]))
     P = sol.cov_r_n[0]
     assert P[0, 0] == pytest.approx(0.09) and P[1, 1] == pytest.approx(0.04)
     assert P[2, 2] == pytest.approx(0.25)
@@ -192,7 +208,7 @@ def test_pos_ecef_variant_and_week_tow_stamps(tmp_path):
         + f" 1.0 9.9 {v_e[0]:.6f} {v_e[1]:.6f} {v_e[2]:.6f} 0.01 0.01 0.01 0 0 0"
         for tow in (243258.499, 243258.749)
     ]
-    sol = io.read_pos(_write_pos(tmp_path, rows, header))
+    sol = read_pos(_write_pos(tmp_path, rows, header))
     assert sol.variant == "ecef" and sol.height_datum == "none"
     assert sol.t_gps[1] - sol.t_gps[0] == pytest.approx(0.25, abs=1e-6)
     assert sol.t_gps[0] == pytest.approx(2374 * 604800 + 243258.499, abs=1e-6)
@@ -208,19 +224,19 @@ def test_pos_ecef_variant_and_week_tow_stamps(tmp_path):
 
 def test_pos_height_options(tmp_path, pos_lines):
     H = float(next(ln for ln in pos_lines if not ln.startswith("%")).split()[4])
-    path = io.data_path("gnss_1934_sf.pos.gz")
-    assert io.read_pos(path).h[0] == H  # default: taken as ellipsoidal (nothing stated)
-    assert io.read_pos(path, height="msl", geoid_undulation_m=-17.0).h[0] == pytest.approx(H - 17)
+    path = data_path("gnss_1934_sf.pos.gz")
+    assert read_pos(path).h[0] == H  # default: taken as ellipsoidal (nothing stated)
+    assert read_pos(path, height="msl", geoid_undulation_m=-17.0).h[0] == pytest.approx(H - 17)
     with pytest.raises(ValueError, match="geoid_undulation_m"):
-        io.read_pos(path, geoid_undulation_m=-17.0)
+        read_pos(path, geoid_undulation_m=-17.0)
     row = "2025/07/08 19:34:18.499 40.0 -105.0 1600.0 1 20 0.01 0.01 0.02" + " 0" * 14
     body = ["% (lat/lon/height=WGS84/geodetic,Q=1:fix,2:float,ns=# of satellites)", POS_HEADER, row]
     p = tmp_path / "msl.pos"
     p.write_text("\n".join(body) + "\n")
-    sol = io.read_pos(p, geoid_undulation_m=-16.5)
+    sol = read_pos(p, geoid_undulation_m=-16.5)
     assert sol.height_datum == "msl" and sol.h[0] == pytest.approx(1583.5)
     with pytest.raises(ValueError, match="contradicts"):
-        io.read_pos(p, height="ellipsoidal")
+        read_pos(p, height="ellipsoidal")
 
 
 def _bad_pos_variant(tmp_path: Path, pos_lines: list[str], kind: str) -> tuple[Path, int]:
@@ -254,7 +270,7 @@ def _bad_pos_variant(tmp_path: Path, pos_lines: list[str], kind: str) -> tuple[P
 def test_pos_bad_files_name_file_and_line(tmp_path, pos_lines, kind):
     p, line = _bad_pos_variant(tmp_path, pos_lines, kind)
     with pytest.raises(ValueError, match=re.escape(f"{p.name}, line {line}:")):
-        io.read_pos(p)
+        read_pos(p)
 
 
 def test_pos_reads_gzip_and_plain_alike(tmp_path, pos_lines):
@@ -262,7 +278,7 @@ def test_pos_reads_gzip_and_plain_alike(tmp_path, pos_lines):
     plain.write_text("\n".join(pos_lines[:30]) + "\n")
     packed = tmp_path / "x.pos.gz"
     packed.write_bytes(gzip.compress(plain.read_bytes()))
-    a, b = io.read_pos(plain), io.read_pos(packed)
+    a, b = read_pos(plain), read_pos(packed)
     assert a.n_epochs == 29
     np.testing.assert_array_equal(a.r_e, b.r_e)
     np.testing.assert_array_equal(a.t_gps, b.t_gps)
@@ -307,7 +323,7 @@ def test_drive_imu_irregular_intervals_count(imu_lines):
     d = np.diff(tow)
     med = np.median(d)
     expected = int(np.sum(np.abs(d - med) > 0.15 * med))  # the 8 ms intervals
-    log = io.read_rtklibexplorer_imu(dt_tolerance=0.15)
+    log = read_rtklibexplorer_imu(data_path(DRIVE_IMU), dt_tolerance=0.15)
     assert log.hygiene.n_irregular == expected
     assert 1000 < expected < 1500
 
@@ -326,9 +342,9 @@ def test_imu_csv_round_trip_rates_and_increments(tmp_path):
     w = rng.normal(0, 0.1, (200, 3))
     for suffix in (".csv", ".csv.gz"):
         p = tmp_path / ("rates" + suffix)
-        io.write_imu_csv(p, t, f_s=f, omega_s=w, comments=["axes: sensor", "time: GPS s"])
-        log = io.read_imu_csv(p)
-        assert isinstance(log, io.ImuLog)
+        write_imu_csv(p, t, f_s=f, omega_s=w, comments=["axes: sensor", "time: GPS s"])
+        log = read_imu_csv(p)
+        assert isinstance(log, ImuLog)
         np.testing.assert_array_equal(log.t, t)
         np.testing.assert_array_equal(log.f_s, f)
         np.testing.assert_array_equal(log.omega_s, w)
@@ -337,13 +353,13 @@ def test_imu_csv_round_trip_rates_and_increments(tmp_path):
     assert header == "t_s,fx_mps2,fy_mps2,fz_mps2,wx_radps,wy_radps,wz_radps"
 
     p = tmp_path / "inc.csv"
-    io.write_imu_csv(p, t, dv_s=f * 0.01, dtheta_s=w * 0.01)
-    inc = io.read_imu_csv(p)
-    assert isinstance(inc, io.ImuIncrements)
+    write_imu_csv(p, t, dv_s=f * 0.01, dtheta_s=w * 0.01)
+    inc = read_imu_csv(p)
+    assert isinstance(inc, ImuIncrementLog)
     np.testing.assert_array_equal(inc.dv_s, f * 0.01)
     np.testing.assert_array_equal(inc.dtheta_s, w * 0.01)
     with pytest.raises(ValueError, match="increment"):
-        io.read_imu_csv(p, repeated="drop")
+        read_imu_csv(p, repeated="drop")
 
 
 def test_imu_csv_columns_in_any_order_and_repeat_policy(tmp_path):
@@ -354,10 +370,10 @@ def test_imu_csv_columns_in_any_order_and_repeat_policy(tmp_path):
         "0.3,0.01,1,2,3,0.1,0.2\n"
         "0.4,0.02,1,2,3,0.1,0.2\n"
     )
-    keep = io.read_imu_csv(p)
+    keep = read_imu_csv(p)
     np.testing.assert_array_equal(keep.omega_s[2], [0.1, 0.2, 0.4])
     assert keep.hygiene.n_repeated == 1 and keep.n_samples == 3
-    drop = io.read_imu_csv(p, repeated="drop")
+    drop = read_imu_csv(p, repeated="drop")
     np.testing.assert_array_equal(drop.t, [0.0, 0.02])
 
 
@@ -385,20 +401,20 @@ def test_imu_csv_bad_files_name_file_and_line(tmp_path, kind):
         bad = 9
     p = _write(tmp_path, f"imu_{kind.replace(' ', '_')}.csv", lines)
     with pytest.raises(ValueError, match=re.escape(f"{p.name}, line {bad}:")):
-        io.read_imu_csv(p)
+        read_imu_csv(p)
 
 
 def test_drive_imu_bad_files_and_cut_ends(tmp_path, imu_lines):
     head, rows = imu_lines[0], imu_lines[1:30]
     # cut first and last lines are dropped and counted
     cut = [head, rows[0][:15], *rows[1:-1], rows[-1][:20]]
-    log = io.read_rtklibexplorer_imu(_write(tmp_path, "cut.csv", cut), repeated="keep")
+    log = read_rtklibexplorer_imu(_write(tmp_path, "cut.csv", cut), repeated="keep")
     assert log.hygiene.n_cut_lines == 2 and log.hygiene.n_rows == 29
     assert log.n_samples == 27 and log.t[0] == pytest.approx(2374 * 604800 + float(
         rows[1].split(",")[1]), abs=1e-6)
     # a duplicate time stamp is dropped and counted
     dup = [head, *rows[:10], rows[9], *rows[10:]]
-    log = io.read_rtklibexplorer_imu(_write(tmp_path, "dup.csv", dup), repeated="keep")
+    log = read_rtklibexplorer_imu(_write(tmp_path, "dup.csv", dup), repeated="keep")
     assert log.hygiene.n_duplicate_times == 1 and log.n_samples == 29
     # cut inside, backwards time, unknown column: errors naming file and line
     inner = [head, *rows[:5], rows[5][:20], *rows[6:]]
@@ -408,7 +424,7 @@ def test_drive_imu_bad_files_and_cut_ends(tmp_path, imu_lines):
                              ("unknown.csv", unknown, 1)):
         p = _write(tmp_path, name, lines)
         with pytest.raises(ValueError, match=re.escape(f"{name}, line {bad}:")):
-            io.read_rtklibexplorer_imu(p)
+            read_rtklibexplorer_imu(p)
 
 
 # --------------------------------------------------------------------------------------
@@ -459,8 +475,8 @@ def test_drive_first_standstill_reads_minus_g_on_body_z(drive):
 
 def test_mounting_refuses_a_non_rotation():
     with pytest.raises(ValueError, match="C_bs"):
-        io.Mounting(np.diag([1.0, 1.0, -1.0]))
+        Mounting(np.diag([1.0, 1.0, -1.0]))
     with pytest.raises(ValueError, match="lever_arm_imu_b"):
-        io.Mounting(np.eye(3), lever_arm_imu_b=[0.0, 0.0])
+        Mounting(np.eye(3), lever_arm_imu_b=[0.0, 0.0])
     with pytest.raises(TypeError, match="ImuLog"):
-        io.Mounting(np.eye(3)).apply(np.zeros((3, 6)))
+        Mounting(np.eye(3)).apply(np.zeros((3, 6)))

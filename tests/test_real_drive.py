@@ -1,4 +1,4 @@
-"""The real car drive (rtklibexplorer, consumer MEMS + RTK) through insgnss.realdata.
+"""The real car drive (rtklibexplorer, consumer MEMS + RTK) through insgnss.workflows.realdata.
 
 Unit tests of the pieces (GNSS covariances, outage schedule, scoring, the
 windowed ZARU, the standstill detector) and three runs of ``examples/real_drive.py``:
@@ -19,13 +19,24 @@ import pytest
 
 matplotlib.use("Agg")
 
-from insgnss import earth, realdata  # noqa: E402
+from insgnss import earth
 from insgnss.align import level  # noqa: E402
+from insgnss.analysis.outages import outage_schedule, score_outages
 from insgnss.ekf import ErrorStateEKF, FilterConfig  # noqa: E402
 from insgnss.imu import CONSUMER_MEMS  # noqa: E402
-from insgnss.io import Q_FIX, Q_FLOAT, load_rtklibexplorer_drive  # noqa: E402
+from insgnss.io.datasets import load_rtklibexplorer_drive
+from insgnss.io.pos import Q_FIX, Q_FLOAT
 from insgnss.measurements import GnssPosition, GnssVelocity  # noqa: E402
 from insgnss.strapdown import NavSeries, NavState  # noqa: E402
+from insgnss.workflows.realdata import (
+    ICM45686,
+    gnss_measurements,
+    icm45686_spec,
+    prepare_imu,
+    standstill_intervals,
+    velocity_latency,
+    zaru_measurements,
+)
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 DEG = np.pi / 180.0
@@ -67,7 +78,7 @@ def outage_run(example):
 def test_gnss_measurements_keep_the_receiver_covariance(drive):
     _, gnss, mounting = drive
     lever = mounting.antenna_lever_arm_p
-    m = realdata.gnss_measurements(gnss, lever, sigma_floor_m=0.0, sigma_floor_mps=0.0)
+    m = gnss_measurements(gnss, lever, sigma_floor_m=0.0, sigma_floor_mps=0.0)
     pos = [x for x in m if isinstance(x, GnssPosition)]
     vel = [x for x in m if isinstance(x, GnssVelocity)]
     # every fixed and float epoch, one position and one velocity each
@@ -78,36 +89,36 @@ def test_gnss_measurements_keep_the_receiver_covariance(drive):
     np.testing.assert_allclose(vel[j].cov_e, gnss.cov_v_e[k], rtol=1e-12, atol=1e-18)
     np.testing.assert_array_equal(pos[j].lever_arm_p, lever)
     # the scale multiplies the standard deviations; the floor raises each NED axis
-    m2 = realdata.gnss_measurements(gnss, lever, velocity=False, sigma_scale=2.0,
+    m2 = gnss_measurements(gnss, lever, velocity=False, sigma_scale=2.0,
                                     sigma_floor_m=0.0)
     np.testing.assert_allclose(m2[j].cov_e, 4.0 * gnss.cov_r_e[k], rtol=1e-12)
-    m3 = realdata.gnss_measurements(gnss, lever, velocity=False, sigma_floor_m=0.05)
+    m3 = gnss_measurements(gnss, lever, velocity=False, sigma_floor_m=0.05)
     Cne = earth.C_ne(gnss.lat[k], gnss.lon[k])
     np.testing.assert_allclose(np.sqrt(np.diag(Cne.T @ m3[j].cov_e @ Cne)), 0.05, rtol=1e-9)
     # float epochs get the quality factor (default 3)
     kf = np.flatnonzero(gnss.q == Q_FLOAT)[0]
     jf = int(np.searchsorted([p.t for p in pos], gnss.t_gps[kf]))
-    c = realdata.gnss_measurements(gnss, lever, velocity=False, sigma_floor_m=0.0)[jf].cov_e
+    c = gnss_measurements(gnss, lever, velocity=False, sigma_floor_m=0.0)[jf].cov_e
     np.testing.assert_allclose(c, 9.0 * gnss.cov_r_e[kf], rtol=1e-12)
     # velocity time shift and the time range
     t0 = gnss.t_gps[10]
-    m4 = realdata.gnss_measurements(gnss, lever, position=False, velocity_time_offset_s=-0.11,
+    m4 = gnss_measurements(gnss, lever, position=False, velocity_time_offset_s=-0.11,
                                     t_range=(t0, gnss.t_gps[-1]))
     assert m4[0].t == pytest.approx(gnss.t_gps[11] - 0.11)
     with pytest.raises(ValueError, match="sigma_scale"):
-        realdata.gnss_measurements(gnss, lever, sigma_scale=0.0)
+        gnss_measurements(gnss, lever, sigma_scale=0.0)
 
 
 def test_outage_schedule_follows_the_protocol():
     # the drive's GNSS span is 549 s: 11 outages of 15 s, and 6 of 30 s (the last cut)
-    o15 = realdata.outage_schedule(100.0, 649.0, 15.0, 30.0)
+    o15 = outage_schedule(100.0, 649.0, 15.0, 30.0)
     assert len(o15) == 11
     assert o15[0] == (140.0, 155.0) and o15[1][0] - o15[0][1] == 30.0
     assert o15[-1][1] <= 649.0 - 30.0
-    o30 = realdata.outage_schedule(100.0, 649.0, 30.0, 60.0)
+    o30 = outage_schedule(100.0, 649.0, 30.0, 60.0)
     assert len(o30) == 6 and o30[-1] == (590.0, 619.0)
     with pytest.raises(ValueError):
-        realdata.outage_schedule(10.0, 5.0, 15.0, 30.0)
+        outage_schedule(10.0, 5.0, 15.0, 30.0)
 
 
 def test_score_outages_in_local_ned(drive):
@@ -125,7 +136,7 @@ def test_score_outages_in_local_ned(drive):
     r_imu = gnss.r_e[k] - np.einsum("nij,j->ni", C_pe, lever) + Cne @ offset_n
     nav = NavSeries(t, r_imu, np.zeros_like(r_imu), C_pe)
     windows = [(t[20], t[60]), (t[100], t[140])]
-    s = realdata.score_outages(nav, gnss, windows, lever)
+    s = score_outages(nav, gnss, windows, lever)
     assert len(s.outages) == 2
     for o in s.outages:
         np.testing.assert_allclose(o.error_n, np.tile(offset_n, (len(o.t), 1)), atol=1e-6)
@@ -133,7 +144,7 @@ def test_score_outages_in_local_ned(drive):
         assert o.vertical_end_m == pytest.approx(0.5, abs=1e-6)
     assert s.horizontal_rms_m == pytest.approx(np.hypot(1.0, 2.0), abs=1e-6)
     # the wrong lever arm sign is visible: 2 x lever, rotating with the yaw
-    s_bad = realdata.score_outages(nav, gnss, windows, -lever)
+    s_bad = score_outages(nav, gnss, windows, -lever)
     assert s_bad.horizontal_max_m > np.hypot(1.0, 2.0) + 0.3
 
 
@@ -147,11 +158,12 @@ def test_windowed_zaru_observes_the_mean_rate():
     bias = np.array([1e-3, -2e-3, 3e-3])
     w = omega_ie_p + bias + 0.03 * rng.standard_normal((n + 1, 3))  # "vibration"
     f = np.tile(-nav0.C_pe.T @ earth.gravity_e(nav0.r_e), (n + 1, 1))
-    from insgnss.io import BodyImuLog, ImuHygiene
+    from insgnss.io.imu_csv import ImuHygiene
+    from insgnss.mounting import BodyImuLog
 
     hyg = ImuHygiene(n + 1, 0, 0, 0, 0, 0, 0, 0.01, 0.01, 0.01, 0.25, 1.5, "drop")
-    imu = realdata.prepare_imu(BodyImuLog(np.r_[0.0, t], f, w, hyg))
-    z = realdata.zaru_measurements(imu, [(0.5, 1.5)], rate_hz=1.0, window_s=1.0)
+    imu = prepare_imu(BodyImuLog(np.r_[0.0, t], f, w, hyg))
+    z = zaru_measurements(imu, [(0.5, 1.5)], rate_hz=1.0, window_s=1.0)
     assert len(z) == 2
     kf = ErrorStateEKF(nav0, FilterConfig(CONSUMER_MEMS))
     m = z[0]
@@ -170,7 +182,7 @@ def test_standstills_are_stops(drive):
     """Every detected standstill is a stop by the GNSS speed; the long stops are all found."""
     imu, gnss, mounting = drive
     body = mounting.apply(imu)
-    stills = realdata.standstill_intervals(body.t, body.f_b, body.omega_b)
+    stills = standstill_intervals(body.t, body.f_b, body.omega_b)
     speed = np.hypot(gnss.v_n[:, 0], gnss.v_n[:, 1])
     for a, b in stills:
         s = (gnss.t_gps >= a) & (gnss.t_gps <= b)
@@ -313,21 +325,21 @@ def test_velocity_latency_is_removed(no_outage_run):
     The slope's own sigma is optimistic (correlated residuals); 0.02 s is a
     fifth of the latency found before the shift (0.11 s).
     """
-    c, sigma = realdata.velocity_latency(no_outage_run.result, no_outage_run.gnss)
+    c, sigma = velocity_latency(no_outage_run.result, no_outage_run.gnss)
     assert abs(c) < 0.02
     assert sigma < 0.01
 
 
 def test_icm45686_spec_units():
-    s = realdata.icm45686_spec()
+    s = icm45686_spec()
     assert s.gyro_arw == pytest.approx(0.0038 * DEG)  # deg/s/sqrt(Hz) -> rad/sqrt(s)
     assert s.accel_vrw == pytest.approx(70e-6 * 9.80665)
     # Gauss-Markov with the upstream random-walk driving noise: 2 sigma^2 / tau = q^2
     q_g = 3.8e-5 * DEG
     assert 2 * s.gyro_bias_sigma**2 / s.gyro_bias_tau == pytest.approx(q_g**2)
-    assert realdata.ICM45686.gyro_arw == pytest.approx(30 * s.gyro_arw)
+    assert ICM45686.gyro_arw == pytest.approx(30 * s.gyro_arw)
     with pytest.raises(ValueError):
-        realdata.icm45686_spec(noise_factor_gyro=0.0)
+        icm45686_spec(noise_factor_gyro=0.0)
 
 
 def test_example_prints_the_table_and_the_last_line(example, tmp_path, capsys):

@@ -1,4 +1,4 @@
-"""Tests of insgnss.report on synthetic inputs with known answers.
+"""Tests of insgnss.analysis.report on synthetic inputs with known answers.
 
 A reference series is displaced by known NED position / velocity offsets and a
 known psi-angle, and the scoring must give them back: to float precision on
@@ -13,7 +13,14 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from insgnss import earth, report
+from insgnss import earth
+from insgnss.analysis.report import (
+    NavigationErrors,
+    bias_estimates,
+    navigation_errors,
+    outage_drift,
+    sigma_ned,
+)
 from insgnss.attitude import euler_to_dcm, rotvec_to_dcm
 from insgnss.errors import NAV15
 from insgnss.strapdown import NavSeries
@@ -49,7 +56,7 @@ def test_errors_recover_known_offsets():
     dx_n = RNG.normal(0.0, 3.0, (N, 3))
     dv_n = RNG.normal(0.0, 0.2, (N, 3))
     psi_n = RNG.normal(0.0, 0.02, (N, 3))
-    e = report.navigation_errors(_displace(ref, dx_n, dv_n, psi_n), ref)
+    e = navigation_errors(_displace(ref, dx_n, dv_n, psi_n), ref)
     np.testing.assert_allclose(e.pos_err_n, dx_n, rtol=0, atol=1e-8)
     np.testing.assert_allclose(e.vel_err_n, dv_n, rtol=0, atol=1e-10)
     np.testing.assert_allclose(e.att_err_n, psi_n, rtol=0, atol=1e-12)
@@ -68,7 +75,7 @@ def test_attitude_sign_against_euler():
         ang[axis] = d
         comp = NavSeries(np.zeros(1), r[None], np.zeros((1, 3)),
                          (C_ne @ euler_to_dcm(*ang))[None])
-        e = report.navigation_errors(comp, true)
+        e = navigation_errors(comp, true)
         np.testing.assert_allclose(e.att_err_n[0], -ang, atol=d**2)
         np.testing.assert_allclose(e.euler_err[0], ang, atol=1e-15)
 
@@ -80,7 +87,7 @@ def test_euler_error_wraps_yaw():
     y_true, y_comp = np.radians(179.9), np.radians(-179.9)
     true = NavSeries(np.zeros(1), r, np.zeros((1, 3)), (C_ne @ euler_to_dcm(0, 0, y_true))[None])
     comp = NavSeries(np.zeros(1), r, np.zeros((1, 3)), (C_ne @ euler_to_dcm(0, 0, y_comp))[None])
-    e = report.navigation_errors(comp, true)
+    e = navigation_errors(comp, true)
     assert e.euler_err[0, 2] == pytest.approx(np.radians(0.2), abs=1e-12)
     assert e.att_err_n[0, 2] == pytest.approx(-np.radians(0.2), abs=1e-12)
 
@@ -88,9 +95,9 @@ def test_euler_error_wraps_yaw():
 def test_reference_from_callable_and_scenario_like():
     ref = _truth()
     comp = _displace(ref, np.ones((N, 3)), np.zeros((N, 3)), np.zeros((N, 3)))
-    by_fn = report.navigation_errors(comp, lambda t: ref)
+    by_fn = navigation_errors(comp, lambda t: ref)
     scenario_like = SimpleNamespace(truth=lambda t: ref)
-    by_obj = report.navigation_errors(SimpleNamespace(nav=comp), scenario_like)
+    by_obj = navigation_errors(SimpleNamespace(nav=comp), scenario_like)
     np.testing.assert_allclose(by_fn.pos_err_n, 1.0, atol=1e-8)
     np.testing.assert_array_equal(by_fn.pos_err_n, by_obj.pos_err_n)
 
@@ -98,17 +105,17 @@ def test_reference_from_callable_and_scenario_like():
 def test_bad_inputs():
     ref = _truth()
     with pytest.raises(TypeError, match="NavSeries or a FilterResult"):
-        report.navigation_errors(np.zeros(3), ref)
+        navigation_errors(np.zeros(3), ref)
     with pytest.raises(TypeError, match="truth"):
-        report.navigation_errors(ref, 42)
+        navigation_errors(ref, 42)
     shifted = NavSeries(ref.t + 0.5, ref.r_e, ref.v_e, ref.C_pe)
     with pytest.raises(ValueError, match="times"):
-        report.navigation_errors(ref, shifted)
+        navigation_errors(ref, shifted)
 
 
 def _synthetic(t, pos):
     z = np.zeros((len(t), 3))
-    return report.NavigationErrors(np.asarray(t, float), np.asarray(pos, float), z + 0.1,
+    return NavigationErrors(np.asarray(t, float), np.asarray(pos, float), z + 0.1,
                                    z, z, np.tile(np.eye(3), (len(t), 1, 1)))
 
 
@@ -140,7 +147,7 @@ def test_outage_drift_ramp():
     pos = np.zeros((10, 3))
     pos[3:7, 0] = 2.0 * (t[3:7] - 3.0)
     pos[3:7, 2] = -0.5 * (t[3:7] - 3.0)
-    d = report.outage_drift(_synthetic(t, pos), [(3.0, 6.5), (0.0, 1.0)])
+    d = outage_drift(_synthetic(t, pos), [(3.0, 6.5), (0.0, 1.0)])
     assert d[0].t_end_sample == 6.0
     assert d[0].end_horizontal == pytest.approx(6.0)
     assert d[0].max_horizontal == pytest.approx(6.0)
@@ -149,9 +156,9 @@ def test_outage_drift_ramp():
     assert d[0].duration == 3.5
     assert d[1].max_horizontal == 0.0
     with pytest.raises(ValueError, match="no|none"):
-        report.outage_drift(_synthetic(t, pos), [(20.0, 30.0)])
+        outage_drift(_synthetic(t, pos), [(20.0, 30.0)])
     with pytest.raises(ValueError, match="end > start"):
-        report.outage_drift(_synthetic(t, pos), [(5.0, 4.0)])
+        outage_drift(_synthetic(t, pos), [(5.0, 4.0)])
 
 
 def _fake_result(t_epoch, accel, gyro, sig):
@@ -172,14 +179,14 @@ def test_bias_estimates_window_and_interpolation():
     tt = np.linspace(0.0, 10.0, 101)
     errs = SimpleNamespace(t=tt, accel_bias=np.outer(1e-4 * tt, [1.0, 1.0, 1.0]),
                            gyro_bias=np.zeros((101, 3)))
-    b = report.bias_estimates(_fake_result(te, accel, gyro, sig), errs, 6.0, 10.0)
+    b = bias_estimates(_fake_result(te, accel, gyro, sig), errs, 6.0, 10.0)
     assert (b.t0, b.t1) == (6.0, 10.0)
     np.testing.assert_allclose(b.accel_true, 8e-4, rtol=1e-12)
     np.testing.assert_allclose(b.accel_est, [1e-3, 2e-3, 3e-3])
     np.testing.assert_allclose(b.accel_normalised, (np.array([1e-3, 2e-3, 3e-3]) - 8e-4) / 1e-4)
     np.testing.assert_allclose(b.gyro_normalised, [10.0, 0.0, -10.0])
     with pytest.raises(ValueError, match="records"):
-        report.bias_estimates(_fake_result(te, accel, gyro, sig), errs, 20.0, 30.0)
+        bias_estimates(_fake_result(te, accel, gyro, sig), errs, 20.0, 30.0)
 
 
 def test_sigma_ned_exact_with_full_covariance_and_approximation_without():
@@ -193,13 +200,13 @@ def test_sigma_ned_exact_with_full_covariance_and_approximation_without():
     sig = np.sqrt(np.einsum("nii->ni", P))
     full = SimpleNamespace(layout=NAV15, solution_epoch=ref, t_epoch=ref.t, sigma=sig,
                            smoother={"P_post": P})
-    _, sp, sv, sa = report.sigma_ned(full)
+    _, sp, sv, sa = sigma_ned(full)
     for s in (sp, sv, sa):
         np.testing.assert_allclose(s, np.tile(s_n, (5, 1)), rtol=1e-12)
     # without the covariance the correlations are dropped: the documented formula
     diag_only = SimpleNamespace(layout=NAV15, solution_epoch=ref, t_epoch=ref.t, sigma=sig,
                                 smoother=None)
-    _, sp2, _, _ = report.sigma_ned(diag_only)
+    _, sp2, _, _ = sigma_ned(diag_only)
     s_e = sig[:, NAV15["dx_e"]]
     expect = np.sqrt(np.einsum("nji,nj->ni", C**2, s_e**2))
     np.testing.assert_allclose(sp2, expect, rtol=1e-12)

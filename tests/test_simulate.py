@@ -13,9 +13,23 @@ import pytest
 from scipy.stats import chi2
 
 from insgnss import earth, strapdown
-from insgnss import simulate as sim
 from insgnss.attitude import dcm_to_rotvec, euler_to_dcm, unskew
 from insgnss.imu import TACTICAL, ImuSpec
+from insgnss.sim.gnss import antenna_kinematics, simulate_gnss
+from insgnss.sim.imu_errors import corrupt_imu
+from insgnss.sim.trajectory import (
+    NedMotion,
+    Segment,
+    Trajectory,
+    _dcm_zyx,
+    accelerate,
+    climb,
+    coning_increments,
+    cruise,
+    imu_increments,
+    rest,
+    turn,
+)
 
 DEG = np.pi / 180.0
 W = earth.OMEGA_IE
@@ -46,40 +60,40 @@ def _fd(fun, t: np.ndarray, h: float) -> np.ndarray:
 # --- trajectories shared by several tests -------------------------------------------------
 
 AIRCRAFT_SEGMENTS = [
-    sim.cruise(60), sim.turn(60, 90 * DEG), sim.accelerate(40, 20.0), sim.climb(120, 500.0),
-    sim.turn(120, -180 * DEG), sim.Segment(60, delta_speed=-30.0, delta_heading_rad=45 * DEG),
-    sim.climb(100, -300.0), sim.cruise(100), sim.turn(180, 360 * DEG),
-    sim.Segment(80, delta_speed=15.0, delta_heading_rad=-60 * DEG, delta_height=200.0),
-    sim.cruise(50), sim.turn(30, 45 * DEG), sim.turn(30, -45 * DEG), sim.accelerate(60, -20.0),
-    sim.Segment(150, delta_flight_path_rad=3 * DEG), sim.cruise(100),
-    sim.Segment(150, delta_flight_path_rad=-3 * DEG, delta_heading_rad=120 * DEG),
-    sim.climb(100, -250.0), sim.turn(90, -90 * DEG), sim.cruise(120),
+    cruise(60), turn(60, 90 * DEG), accelerate(40, 20.0), climb(120, 500.0),
+    turn(120, -180 * DEG), Segment(60, delta_speed=-30.0, delta_heading_rad=45 * DEG),
+    climb(100, -300.0), cruise(100), turn(180, 360 * DEG),
+    Segment(80, delta_speed=15.0, delta_heading_rad=-60 * DEG, delta_height=200.0),
+    cruise(50), turn(30, 45 * DEG), turn(30, -45 * DEG), accelerate(60, -20.0),
+    Segment(150, delta_flight_path_rad=3 * DEG), cruise(100),
+    Segment(150, delta_flight_path_rad=-3 * DEG, delta_heading_rad=120 * DEG),
+    climb(100, -250.0), turn(90, -90 * DEG), cruise(120),
 ]  # 1800 s; bank up to 35 deg, speed 65..100 m/s, height 1000..2250 m
 
 CAR_SEGMENTS = [
-    sim.rest(30), sim.accelerate(20, 15.0), sim.cruise(30), sim.turn(15, 90 * DEG),
-    sim.climb(60, 30.0), sim.accelerate(15, -15.0), sim.rest(20), sim.accelerate(25, 20.0),
-    sim.turn(20, -120 * DEG), sim.Segment(40, delta_height=-40.0, delta_heading_rad=30 * DEG),
-    sim.accelerate(25, -20.0), sim.rest(30),
+    rest(30), accelerate(20, 15.0), cruise(30), turn(15, 90 * DEG),
+    climb(60, 30.0), accelerate(15, -15.0), rest(20), accelerate(25, 20.0),
+    turn(20, -120 * DEG), Segment(40, delta_height=-40.0, delta_heading_rad=30 * DEG),
+    accelerate(25, -20.0), rest(30),
 ]  # 330 s, stop and go
 
 
 @pytest.fixture(scope="module")
-def aircraft() -> sim.Trajectory:
-    return sim.Trajectory.from_segments(
+def aircraft() -> Trajectory:
+    return Trajectory.from_segments(
         45 * DEG, 7 * DEG, 1000.0, 80.0, 30 * DEG, AIRCRAFT_SEGMENTS, vehicle="aircraft",
         pitch_offset_rad=0.03,
     )
 
 
 @pytest.fixture(scope="module")
-def car() -> sim.Trajectory:
-    return sim.Trajectory.from_segments(
+def car() -> Trajectory:
+    return Trajectory.from_segments(
         -33 * DEG, 151 * DEG, 40.0, 0.0, 200 * DEG, CAR_SEGMENTS, vehicle="car"
     )
 
 
-def _circle_and_pitch(t: np.ndarray) -> sim.NedMotion:
+def _circle_and_pitch(t: np.ndarray) -> NedMotion:
     """A user motion: a 25 m/s circle (60 s period) with a pitch oscillation (0.5 Hz)."""
     s, wc, amp, nu = 25.0, 2 * np.pi / 60.0, 0.05, np.pi
     psi = wc * t
@@ -89,12 +103,12 @@ def _circle_and_pitch(t: np.ndarray) -> sim.NedMotion:
     euler = np.stack([0.02 * np.sin(0.3 * t), amp * np.sin(nu * t), psi], axis=-1)
     rate = np.stack([0.006 * np.cos(0.3 * t), amp * nu * np.cos(nu * t), np.full_like(t, wc)],
                     axis=-1)
-    return sim.NedMotion(v_n, a_n, euler, rate)
+    return NedMotion(v_n, a_n, euler, rate)
 
 
 @pytest.fixture(scope="module")
-def custom() -> sim.Trajectory:
-    return sim.Trajectory.from_function(_circle_and_pitch, 52 * DEG, -1 * DEG, 80.0, 0.0, 120.0)
+def custom() -> Trajectory:
+    return Trajectory.from_function(_circle_and_pitch, 52 * DEG, -1 * DEG, 80.0, 0.0, 120.0)
 
 
 # --- physics at rest ------------------------------------------------------------------------
@@ -107,7 +121,7 @@ def custom() -> sim.Trajectory:
 def test_rest_reads_gravity_and_earth_rate(yaw_deg, expected_w):
     """Level at 45 deg N on the ellipsoid: f_p = [0, 0, -g], omega = Earth rate in FRD."""
     lat = 45 * DEG
-    traj = sim.Trajectory.stationary(lat, 0.3, 0.0, 10.0, yaw=yaw_deg * DEG)
+    traj = Trajectory.stationary(lat, 0.3, 0.0, 10.0, yaw=yaw_deg * DEG)
     k = traj.kinematics([0.0, 5.0, 10.0])
     g = np.linalg.norm(earth.gravity_e(k.r_e[0]))
     # normal gravity is normal to the ellipsoid on it: same magnitude as Somigliana's
@@ -124,13 +138,13 @@ def test_closed_form_dcm_is_the_library_convention():
     rng = np.random.default_rng(3)
     e = rng.uniform(-np.pi, np.pi, (200, 3))
     e[:, 1] /= 2
-    C, _ = sim._dcm_zyx(e)
+    C, _ = _dcm_zyx(e)
     np.testing.assert_allclose(C, euler_to_dcm(e[:, 0], e[:, 1], e[:, 2]), rtol=0, atol=1e-15)
 
 
 def test_initial_state_matches_navstate_from_geodetic():
-    traj = sim.Trajectory.from_segments(
-        0.6, -2.0, 300.0, 50.0, 1.0, [sim.cruise(10)], vehicle="aircraft",
+    traj = Trajectory.from_segments(
+        0.6, -2.0, 300.0, 50.0, 1.0, [cruise(10)], vehicle="aircraft",
         flight_path_rad=0.1, pitch_offset_rad=0.02,
     )
     s = traj.initial_state
@@ -174,10 +188,10 @@ def test_truth_is_consistent_with_finite_differences(name, request):
 
 
 def test_segments_do_what_they_say():
-    traj = sim.Trajectory.from_segments(
+    traj = Trajectory.from_segments(
         0.8, 0.1, 100.0, 10.0, 0.0,
-        [sim.accelerate(10, 5.0), sim.turn(20, np.pi / 2), sim.climb(30, 40.0),
-         sim.Segment(20, delta_flight_path_rad=0.05), sim.Segment(20, delta_flight_path_rad=-0.05)],
+        [accelerate(10, 5.0), turn(20, np.pi / 2), climb(30, 40.0),
+         Segment(20, delta_flight_path_rad=0.05), Segment(20, delta_flight_path_rad=-0.05)],
         vehicle="aircraft",
     )
     np.testing.assert_allclose(traj.breakpoints, [0, 10, 30, 60, 80, 100])
@@ -200,8 +214,8 @@ def test_segments_do_what_they_say():
 def test_level_coordinated_turn_has_little_side_force():
     """|f_y| in a level turn is only Coriolis/transport (~2 W v ~ 1e-2 m/s^2) and the
     G_BANK vs local-gravity mismatch (~4e-4 relative times the centripetal 8 m/s^2)."""
-    traj = sim.Trajectory.from_segments(0.7, 0.0, 500.0, 80.0, 0.0,
-                                        [sim.turn(40, np.pi)], vehicle="aircraft")
+    traj = Trajectory.from_segments(0.7, 0.0, 500.0, 80.0, 0.0,
+                                        [turn(40, np.pi)], vehicle="aircraft")
     k = traj.kinematics(np.linspace(0, 40, 81))
     centripetal = np.linalg.norm(k.v_n, axis=1) * np.abs(np.gradient(k.euler[:, 2], 0.5))
     assert centripetal.max() > 8.0
@@ -211,8 +225,8 @@ def test_level_coordinated_turn_has_little_side_force():
 def test_increments_quadrature_is_converged(aircraft):
     """3 and 8 Gauss nodes agree to rounding, on a grid shifted off the segment joints."""
     t = 200.0 + 0.0037 + np.arange(3001) * 0.01
-    a = sim.imu_increments(aircraft, t, nodes=3)
-    b = sim.imu_increments(aircraft, t, nodes=8)
+    a = imu_increments(aircraft, t, nodes=3)
+    b = imu_increments(aircraft, t, nodes=8)
     np.testing.assert_allclose(a.dtheta_p, b.dtheta_p, rtol=0, atol=1e-16)  # |dtheta| ~ 1e-3
     np.testing.assert_allclose(a.dv_p, b.dv_p, rtol=0, atol=1e-15)  # |dv| ~ 0.1
 
@@ -220,10 +234,10 @@ def test_increments_quadrature_is_converged(aircraft):
 # --- strapdown + simulator: the acceptance tests -----------------------------------------------
 
 
-def _free_inertial(traj: sim.Trajectory, rate_hz: float):
+def _free_inertial(traj: Trajectory, rate_hz: float):
     n = int(round((traj.t_end - traj.t_start) * rate_hz))
     t = traj.t_start + np.arange(n + 1) / rate_hz
-    inc = sim.imu_increments(traj, t)
+    inc = imu_increments(traj, t)
     nav = strapdown.integrate(traj.initial_state, t[1:], inc.dtheta_p, inc.dv_p,
                               gravitation=traj.true_gravitation_e)
     return nav, traj.states(t)
@@ -231,7 +245,7 @@ def _free_inertial(traj: sim.Trajectory, rate_hz: float):
 
 @pytest.fixture(scope="module")
 def rest_run():
-    traj = sim.Trajectory.stationary(45 * DEG, 0.3, 100.0, 3600.0,
+    traj = Trajectory.stationary(45 * DEG, 0.3, 100.0, 3600.0,
                                      roll=0.01, pitch=-0.02, yaw=0.4)
     return _free_inertial(traj, 100.0)
 
@@ -300,8 +314,8 @@ def test_gravity_disturbance_is_felt_and_can_be_mechanised():
         g = earth.ecef_to_geodetic(r_e)
         return np.einsum("nij,j->ni", earth.C_ne(g.lat, g.lon), dg_n)
 
-    plain = sim.Trajectory.stationary(0.9, 0.2, 10.0, 600.0)
-    disturbed = sim.Trajectory.stationary(0.9, 0.2, 10.0, 600.0, gravity_disturbance=dg)
+    plain = Trajectory.stationary(0.9, 0.2, 10.0, 600.0)
+    disturbed = Trajectory.stationary(0.9, 0.2, 10.0, 600.0, gravity_disturbance=dg)
     df = disturbed.kinematics([0.0]).f_p[0] - plain.kinematics([0.0]).f_p[0]
     # level, north-facing: p = n; rounding of a difference of two ~9.8 m/s^2 values
     np.testing.assert_allclose(df, -dg_n, rtol=0, atol=1e-14)
@@ -311,7 +325,7 @@ def test_gravity_disturbance_is_felt_and_can_be_mechanised():
     # north error follows the Schuler loop, -dg_N (1 - cos w_s t) / w_s^2 with
     # w_s^2 = g / R (Earth-rate coupling and R = sqrt(M N) vs M: ~1 %)
     t = np.arange(60001) / 100.0
-    inc = sim.imu_increments(disturbed, t)
+    inc = imu_increments(disturbed, t)
     wrong = strapdown.integrate(disturbed.initial_state, t[1:], inc.dtheta_p, inc.dv_p)
     north = (truth.C_ne[-1].T @ (wrong.r_e[-1] - truth.r_e[-1]))[0]
     m, n = earth.radii(0.9)
@@ -324,14 +338,14 @@ def test_gravity_disturbance_is_felt_and_can_be_mechanised():
 
 def test_coning_increments_are_the_rates_integrated():
     t = np.linspace(0.0, 1.0, 11)
-    con = sim.coning_increments(t, 0.1, 5.0)
+    con = coning_increments(t, 0.1, 5.0)
     x, w = np.polynomial.legendre.leggauss(20)
     for k in (0, 7):
         tau = t[k] + 0.05 * (x + 1)
-        rate = sim.coning_increments(np.concatenate([[tau[0] - 1.0], tau]), 0.1, 5.0).omega_ip_p
+        rate = coning_increments(np.concatenate([[tau[0] - 1.0], tau]), 0.1, 5.0).omega_ip_p
         np.testing.assert_allclose(0.05 * w @ rate[1:], con.dtheta_p[k], rtol=0, atol=1e-15)
     # omega is the body rate of the attitude: C' = C [omega x] (central difference, 1e-6 s)
-    a = sim.coning_increments(np.array([0.3 - 1e-6, 0.3, 0.3 + 1e-6]), 0.1, 5.0)
+    a = coning_increments(np.array([0.3 - 1e-6, 0.3, 0.3 + 1e-6]), 0.1, 5.0)
     dC = (a.C_ip[2] - a.C_ip[0]) / 2e-6
     np.testing.assert_allclose(unskew(a.C_ip[1].T @ dC), a.omega_ip_p[1], atol=1e-8)
 
@@ -346,7 +360,7 @@ def test_coning_correction_reduces_drift():
     beta, wc, hz, T = 1 * DEG, 2 * np.pi * 2.0, 100.0, 10.0
     h = 1 / hz
     t = np.arange(-1, int(T * hz) + 1) * h  # one extra interval before 0: coning memory
-    con = sim.coning_increments(t, beta, wc)
+    con = coning_increments(t, beta, wc)
     C0 = earth.C_ne(0.7, 0.2)
     s0 = strapdown.NavState(0.0, earth.geodetic_to_ecef(0.7, 0.2, 0.0), np.zeros(3),
                             C0 @ con.C_ip[1])
@@ -390,7 +404,7 @@ def test_gauss_markov_sigma_and_correlation_time(rate_hz):
     dt = 1.0 / rate_hz
     t = np.arange(int(1000 * rate_hz) + 1) * dt
     z = np.zeros((len(t) - 1, 3))
-    out = sim.corrupt_imu(z, z, t, GM_SPEC, rng=int(rate_hz))
+    out = corrupt_imu(z, z, t, GM_SPEC, rng=int(rate_hz))
     for b, sigma, tau in ((out.errors.gyro_bias, 1e-4, 0.05), (out.errors.accel_bias, 2e-3, 1.0)):
         n = b.size
         phi = np.exp(-dt / tau)
@@ -426,7 +440,7 @@ def test_white_noise_grows_as_random_walk():
     z = np.zeros((400, 3))
     sums_g, sums_a = [], []
     for _ in range(2000):
-        out = sim.corrupt_imu(z, z, t, spec, rng)
+        out = corrupt_imu(z, z, t, spec, rng)
         sums_g.append(np.cumsum(out.dtheta_p, axis=0)[checks - 1])
         sums_a.append(np.cumsum(out.dv_p, axis=0)[checks - 1])
     n = 2000 * 3
@@ -448,7 +462,7 @@ def test_constant_errors_statistics_and_exact_linear_map():
     dv = np.array([[0.1, 0.0, -0.098], [0.0, 0.02, -0.1]])
     on, sc, mis = [], [], []
     for _ in range(1000):
-        out = sim.corrupt_imu(dth, dv, t, spec, rng)
+        out = corrupt_imu(dth, dv, t, spec, rng)
         e = out.errors
         # bias constant over the run, integrated exactly; K applied exactly
         np.testing.assert_allclose(e.gyro_bias, np.tile(e.gyro_bias_turn_on, (3, 1)), atol=0)
@@ -471,10 +485,10 @@ def test_constant_errors_statistics_and_exact_linear_map():
 
 def test_imu_errors_reproducible_and_exact_spec_is_identity(car):
     t = np.arange(1001) * 0.01
-    inc = sim.imu_increments(car, t)
-    a = sim.corrupt_imu(inc.dtheta_p, inc.dv_p, t, TACTICAL, rng=42)
-    b = sim.corrupt_imu(inc.dtheta_p, inc.dv_p, t, TACTICAL, rng=np.random.default_rng(42))
-    c = sim.corrupt_imu(inc.dtheta_p, inc.dv_p, t, TACTICAL, rng=43)
+    inc = imu_increments(car, t)
+    a = corrupt_imu(inc.dtheta_p, inc.dv_p, t, TACTICAL, rng=42)
+    b = corrupt_imu(inc.dtheta_p, inc.dv_p, t, TACTICAL, rng=np.random.default_rng(42))
+    c = corrupt_imu(inc.dtheta_p, inc.dv_p, t, TACTICAL, rng=43)
     np.testing.assert_array_equal(a.dtheta_p, b.dtheta_p)
     np.testing.assert_array_equal(a.dv_p, b.dv_p)
     assert np.abs(a.dtheta_p - c.dtheta_p).max() > 0
@@ -486,7 +500,7 @@ def test_imu_errors_reproducible_and_exact_spec_is_identity(car):
         rtol=0, atol=1e-15,
     )
     np.testing.assert_allclose(e.mean_gyro_bias * 0.01, e.dtheta_bias, rtol=1e-12)
-    exact = sim.corrupt_imu(inc.dtheta_p, inc.dv_p, t, TACTICAL.exact(), rng=1)
+    exact = corrupt_imu(inc.dtheta_p, inc.dv_p, t, TACTICAL.exact(), rng=1)
     np.testing.assert_array_equal(exact.dtheta_p, inc.dtheta_p)
     np.testing.assert_array_equal(exact.dv_p, inc.dv_p)
 
@@ -500,8 +514,8 @@ def test_antenna_velocity_is_the_derivative_of_antenna_position(aircraft):
     4th-order difference, h = 0.01 s: rounding eps |r| / h ~ 1.4e-7 m/s."""
     lever = np.array([1.2, -0.4, -1.5])
     t = np.array([65.0, 90.0, 200.0, 330.0, 700.0, 1000.0])
-    r, v = sim.antenna_kinematics(aircraft, t, lever)
-    v_fd = _fd(lambda s: sim.antenna_kinematics(aircraft, s, lever)[0], t, 0.01)
+    r, v = antenna_kinematics(aircraft, t, lever)
+    v_fd = _fd(lambda s: antenna_kinematics(aircraft, s, lever)[0], t, 0.01)
     np.testing.assert_allclose(v_fd, v, rtol=0, atol=1e-6)
     k = aircraft.kinematics(t)
     # the lever-arm term is there (|omega| |l| up to ~0.1 m/s) and equals C_pe (omega_ep x l)
@@ -515,12 +529,12 @@ def test_antenna_velocity_is_the_derivative_of_antenna_position(aircraft):
 def test_gnss_noise_covariance_and_outages(car):
     sig_r, sig_v = np.array([0.5, 0.8, 1.5]), np.array([0.03, 0.04, 0.09])
     t = np.arange(0.0, 330.0, 0.1)
-    g = sim.simulate_gnss(car, t, lever_arm_p=[0.5, 0.0, -1.0], sigma_r_n=sig_r,
+    g = simulate_gnss(car, t, lever_arm_p=[0.5, 0.0, -1.0], sigma_r_n=sig_r,
                           sigma_v_n=sig_v, rng=7, outages=[(50.0, 80.0), (200.05, 200.15)])
     removed = ((t >= 50.0) & (t <= 80.0)) | ((t >= 200.05) & (t <= 200.15))
     np.testing.assert_array_equal(g.t, t[~removed])
     assert len(g) == len(t) - removed.sum()
-    r_true, v_true = sim.antenna_kinematics(car, g.t, [0.5, 0.0, -1.0])
+    r_true, v_true = antenna_kinematics(car, g.t, [0.5, 0.0, -1.0])
     np.testing.assert_allclose(g.r_e_true, r_true, atol=0)
     np.testing.assert_allclose(g.v_e_true, v_true, atol=0)
     geo = earth.ecef_to_geodetic(g.r_e_true)
@@ -543,52 +557,52 @@ def test_gnss_noise_covariance_and_outages(car):
 # --- bad input --------------------------------------------------------------------------------
 
 
-def _traj() -> sim.Trajectory:
-    return sim.Trajectory.stationary(0.5, 0.1, 0.0, 10.0)
+def _traj() -> Trajectory:
+    return Trajectory.stationary(0.5, 0.1, 0.0, 10.0)
 
 
 @pytest.mark.parametrize(
     ("call", "match"),
     [
-        (lambda: sim.Segment(-1.0), "`duration`"),
-        (lambda: sim.turn(0.0, 1.0), "`duration`"),
-        (lambda: sim.turn(10.0, 90.0), "`delta_heading_rad`.*degrees"),
-        (lambda: sim.Segment(10.0, delta_speed=np.nan), "`delta_speed`"),
-        (lambda: sim.Trajectory.stationary(95 * DEG, 0.0, 0.0, 10.0), "`lat`"),
-        (lambda: sim.Trajectory.stationary(45.0, 0.0, 0.0, 10.0), "`lat`.*degrees"),
-        (lambda: sim.Trajectory.stationary(0.5, 0.0, 0.0, -10.0), "`duration`"),
-        (lambda: sim.Trajectory.from_segments(0.5, 0, 0, 10, 0, [sim.cruise(5)],
+        (lambda: Segment(-1.0), "`duration`"),
+        (lambda: turn(0.0, 1.0), "`duration`"),
+        (lambda: turn(10.0, 90.0), "`delta_heading_rad`.*degrees"),
+        (lambda: Segment(10.0, delta_speed=np.nan), "`delta_speed`"),
+        (lambda: Trajectory.stationary(95 * DEG, 0.0, 0.0, 10.0), "`lat`"),
+        (lambda: Trajectory.stationary(45.0, 0.0, 0.0, 10.0), "`lat`.*degrees"),
+        (lambda: Trajectory.stationary(0.5, 0.0, 0.0, -10.0), "`duration`"),
+        (lambda: Trajectory.from_segments(0.5, 0, 0, 10, 0, [cruise(5)],
                                               vehicle="boat"), "`vehicle`"),
-        (lambda: sim.Trajectory.from_segments(0.5, 0, 0, 10, 0, []), "`segments`"),
-        (lambda: sim.Trajectory.from_segments(0.5, 0, 0, -1.0, 0, [sim.cruise(5)]), "`speed`"),
-        (lambda: sim.Trajectory.from_segments(0.5, 0, 0, 10, 0,
-                                              [sim.cruise(5), sim.accelerate(5, -20)]),
+        (lambda: Trajectory.from_segments(0.5, 0, 0, 10, 0, []), "`segments`"),
+        (lambda: Trajectory.from_segments(0.5, 0, 0, -1.0, 0, [cruise(5)]), "`speed`"),
+        (lambda: Trajectory.from_segments(0.5, 0, 0, 10, 0,
+                                              [cruise(5), accelerate(5, -20)]),
          r"`segments\[1\]`"),
-        (lambda: sim.Trajectory.from_segments(0.5, 0, 0, 10, 0, [sim.rest(5)]),
+        (lambda: Trajectory.from_segments(0.5, 0, 0, 10, 0, [rest(5)]),
          r"rest segment `segments\[0\]`"),
-        (lambda: sim.Trajectory.from_segments(0.5, 0, 0, 1.0, 0, [sim.climb(5, 100.0)]),
+        (lambda: Trajectory.from_segments(0.5, 0, 0, 1.0, 0, [climb(5, 100.0)]),
          r"`delta_height` in `segments\[0\]`"),
-        (lambda: sim.Trajectory.from_function(
-            lambda t: sim.NedMotion(*(np.zeros((len(t), 2)),) * 4), 0.5, 0, 0, 0, 1),
+        (lambda: Trajectory.from_function(
+            lambda t: NedMotion(*(np.zeros((len(t), 2)),) * 4), 0.5, 0, 0, 0, 1),
          "motion"),
-        (lambda: sim.imu_increments(_traj(), [0.0, 1.0, 1.0]), r"`t` to increase"),
-        (lambda: sim.imu_increments(_traj(), [0.0, np.nan, 2.0]), "`t`.*finite"),
-        (lambda: sim.imu_increments(_traj(), [0.0, 5.0, 11.0]), "`t` within"),
-        (lambda: sim.imu_increments(_traj(), [[0.0, 1.0]]), "`t`"),
+        (lambda: imu_increments(_traj(), [0.0, 1.0, 1.0]), r"`t` to increase"),
+        (lambda: imu_increments(_traj(), [0.0, np.nan, 2.0]), "`t`.*finite"),
+        (lambda: imu_increments(_traj(), [0.0, 5.0, 11.0]), "`t` within"),
+        (lambda: imu_increments(_traj(), [[0.0, 1.0]]), "`t`"),
         (lambda: _traj().kinematics(np.zeros((2, 2))), "`t`"),
-        (lambda: sim.corrupt_imu(np.zeros((2, 3)), np.zeros((3, 3)), [0, 1, 2], TACTICAL),
+        (lambda: corrupt_imu(np.zeros((2, 3)), np.zeros((3, 3)), [0, 1, 2], TACTICAL),
          "`dv_p`"),
-        (lambda: sim.corrupt_imu(np.zeros((2, 3)), np.zeros((2, 3)), [0, 2, 1], TACTICAL),
+        (lambda: corrupt_imu(np.zeros((2, 3)), np.zeros((2, 3)), [0, 2, 1], TACTICAL),
          "`t`"),
-        (lambda: sim.corrupt_imu(np.full((2, 3), np.nan), np.zeros((2, 3)), [0, 1, 2], TACTICAL),
+        (lambda: corrupt_imu(np.full((2, 3), np.nan), np.zeros((2, 3)), [0, 1, 2], TACTICAL),
          "`dtheta_p`"),
-        (lambda: sim.simulate_gnss(_traj(), [0.0, 1.0], sigma_r_n=0.0), "`sigma_r_n`"),
-        (lambda: sim.simulate_gnss(_traj(), [0.0, 1.0], sigma_v_n=[1, -1, 1]), "`sigma_v_n`"),
-        (lambda: sim.simulate_gnss(_traj(), [0.0, 1.0], lever_arm_p=[1, 2]), "`lever_arm_p`"),
-        (lambda: sim.simulate_gnss(_traj(), [0.0, 1.0], outages=[(5.0, 4.0)]),
+        (lambda: simulate_gnss(_traj(), [0.0, 1.0], sigma_r_n=0.0), "`sigma_r_n`"),
+        (lambda: simulate_gnss(_traj(), [0.0, 1.0], sigma_v_n=[1, -1, 1]), "`sigma_v_n`"),
+        (lambda: simulate_gnss(_traj(), [0.0, 1.0], lever_arm_p=[1, 2]), "`lever_arm_p`"),
+        (lambda: simulate_gnss(_traj(), [0.0, 1.0], outages=[(5.0, 4.0)]),
          r"`outages\[0\]`"),
-        (lambda: sim.simulate_gnss(_traj(), [0.0, 12.0]), "`t` within"),
-        (lambda: sim.coning_increments([0.0, 1.0], -0.1, 1.0), "`half_angle_rad`"),
+        (lambda: simulate_gnss(_traj(), [0.0, 12.0]), "`t` within"),
+        (lambda: coning_increments([0.0, 1.0], -0.1, 1.0), "`half_angle_rad`"),
     ],
 )
 def test_bad_input_names_the_argument(call, match):
@@ -598,9 +612,9 @@ def test_bad_input_names_the_argument(call, match):
 
 def test_bad_types():
     with pytest.raises(TypeError, match="spec"):
-        sim.corrupt_imu(np.zeros((1, 3)), np.zeros((1, 3)), [0.0, 1.0], spec={"arw": 1})
+        corrupt_imu(np.zeros((1, 3)), np.zeros((1, 3)), [0.0, 1.0], spec={"arw": 1})
     with pytest.raises(TypeError, match="segments"):
-        sim.Trajectory.from_segments(0.5, 0, 0, 1, 0, [(10.0, 1.0)])
-    bad = sim.Trajectory.stationary(0.5, 0, 0, 1, gravity_disturbance=lambda r: np.zeros(3))
+        Trajectory.from_segments(0.5, 0, 0, 1, 0, [(10.0, 1.0)])
+    bad = Trajectory.stationary(0.5, 0, 0, 1, gravity_disturbance=lambda r: np.zeros(3))
     with pytest.raises(ValueError, match="gravity_disturbance"):
         bad.kinematics([0.0])

@@ -15,8 +15,9 @@ import numpy as np
 import pytest
 from filterpy.kalman import rts_smoother
 
-from insgnss import ekf, scenarios
+from insgnss import ekf
 from insgnss.imu import TACTICAL
+from insgnss.sim.scenarios import car_drive
 from insgnss.smoother import SmoothedResult, rts_backward, smooth, smooth_nav
 
 # --- a linear toy problem --------------------------------------------------------------
@@ -179,7 +180,7 @@ OUTAGE = (300.0, 360.0)
 
 @pytest.fixture(scope="module")
 def drive():
-    sc = scenarios.car_drive(540.0, TACTICAL, rng=3, outages=[OUTAGE])
+    sc = car_drive(540.0, TACTICAL, rng=3, outages=[OUTAGE])
     kf = ekf.ErrorStateEKF(sc.truth0, ekf.FilterConfig(TACTICAL))
     res = kf.run(sc.t, sc.dtheta_p, sc.dv_p, sc.measurements, record_interval_s=1.0,
                  store_smoother=True)
@@ -224,7 +225,7 @@ def test_closed_loop_smoother_equals_open_loop():
     yaw) the two filters linearise about states a fraction of a milliradian apart,
     so their smoothed solutions must agree to a small part of the smoothed sigma;
     the exact agreement of the formulations is the linear toy's test above."""
-    sc = scenarios.car_drive(60.0, TACTICAL, rng=5)
+    sc = car_drive(60.0, TACTICAL, rng=5)
     ini = ekf.InitialSigmas(position_m=0.5, velocity_mps=0.05, tilt_rad=np.radians(0.02),
                             yaw_rad=np.radians(0.1))
     sm, nav = [], []
@@ -246,7 +247,7 @@ def test_closed_loop_smoother_equals_open_loop():
 
 
 def test_smooth_needs_stored_records():
-    sc = scenarios.car_drive(5.0, TACTICAL, rng=0)
+    sc = car_drive(5.0, TACTICAL, rng=0)
     kf = ekf.ErrorStateEKF(sc.truth0, ekf.FilterConfig(TACTICAL))
     res = kf.run(sc.t, sc.dtheta_p, sc.dv_p, sc.measurements)
     with pytest.raises(ValueError, match="store_smoother"):

@@ -1,4 +1,4 @@
-"""Tests of insgnss.tight: tightly coupled GNSS/INS.
+"""Tests of insgnss.gnss.tight: tightly coupled GNSS/INS.
 
 - the clock model against its closed form and the composition property;
 - every H of Pseudorange and RangeRate against central differences of the
@@ -25,12 +25,30 @@ import numpy as np
 import pytest
 from scipy.stats import chi2, poisson
 
-from insgnss import ekf, gnss, simulate, tight
+from insgnss import ekf
 from insgnss.attitude import dcm_to_rotvec
-from insgnss.errors import NAV15, GravitySpec, StateLayout, with_turn_on
+from insgnss.errors import GRAV18, NAV15, GravitySpec, StateLayout, with_turn_on
+from insgnss.gnss.satellites import C_LIGHT, pseudorange_model, range_rate_model, signal_geometry
+from insgnss.gnss.spp import PointSolutions, point_measurements, single_point
+from insgnss.gnss.tight import (
+    OCXO,
+    TCXO,
+    TIGHT17,
+    TIGHT20,
+    TIGHT_GATES,
+    ClockModel,
+    Pseudorange,
+    RangeRate,
+    build_measurements,
+    clock_covariance,
+    initial_clock,
+    tight_filter,
+)
 from insgnss.imu import INDUSTRIAL
 from insgnss.measurements import inject_error
-from insgnss.scenarios import drive_segments
+from insgnss.sim.gnss import VisibilityWindow, nominal_constellation
+from insgnss.sim.scenarios import TightScenario, drive_scenario, drive_segments
+from insgnss.sim.trajectory import Trajectory
 from insgnss.strapdown import NavState
 
 LAT, LON, HEIGHT = np.radians(48.78), np.radians(9.18), 300.0
@@ -45,45 +63,45 @@ RATE = 50.0
 
 
 def test_clock_model_closed_form_and_composition():
-    c = gnss.C_LIGHT
-    assert tight.TCXO.Sf == pytest.approx(c**2 * 2e-19 / 2, rel=1e-15)
-    assert tight.TCXO.Sg == pytest.approx(c**2 * 2 * np.pi**2 * 2e-20, rel=1e-15)
-    assert round(tight.TCXO.Sf, 4) == 0.0090 and round(tight.TCXO.Sg, 4) == 0.0355
-    Phi, Qd = tight.TCXO.discretize(2.5)
-    Sf, Sg, T = tight.TCXO.Sf, tight.TCXO.Sg, 2.5
+    c = C_LIGHT
+    assert TCXO.Sf == pytest.approx(c**2 * 2e-19 / 2, rel=1e-15)
+    assert TCXO.Sg == pytest.approx(c**2 * 2 * np.pi**2 * 2e-20, rel=1e-15)
+    assert round(TCXO.Sf, 4) == 0.0090 and round(TCXO.Sg, 4) == 0.0355
+    Phi, Qd = TCXO.discretize(2.5)
+    Sf, Sg, T = TCXO.Sf, TCXO.Sg, 2.5
     np.testing.assert_array_equal(Phi, [[1.0, T], [0.0, 1.0]])
     np.testing.assert_allclose(Qd, [[Sf * T + Sg * T**3 / 3, Sg * T**2 / 2],
                                     [Sg * T**2 / 2, Sg * T]], rtol=1e-15)
     # exact discretisation: two steps compose to one (float rounding only)
-    P1, Q1 = tight.OCXO.discretize(0.7)
-    P2, Q2 = tight.OCXO.discretize(1.8)
-    P3, Q3 = tight.OCXO.discretize(2.5)
+    P1, Q1 = OCXO.discretize(0.7)
+    P2, Q2 = OCXO.discretize(1.8)
+    P3, Q3 = OCXO.discretize(2.5)
     np.testing.assert_allclose(P2 @ P1, P3, rtol=1e-15)
     np.testing.assert_allclose(P2 @ Q1 @ P2.T + Q2, Q3, rtol=1e-12)
-    aux = tight.TCXO.aux_model(100.0, 5.0, 3.0, 0.2)
+    aux = TCXO.aux_model(100.0, 5.0, 3.0, 0.2)
     assert aux.block == "clk" and list(aux.nominal0) == [100.0, 5.0]
     with pytest.raises(ValueError):
-        tight.ClockModel(Sf=0.0, Sg=1.0)
+        ClockModel(Sf=0.0, Sg=1.0)
     with pytest.raises(ValueError):
-        tight.TCXO.aux_model(0.0, 0.0, -1.0, 1.0)
+        TCXO.aux_model(0.0, 0.0, -1.0, 1.0)
 
 
 # --- H against finite differences -----------------------------------------------------------
 
 
 def _satellites(nav: NavState, tow: float = 345700.0):
-    ephs = gnss.nominal_constellation(2300, 345600.0)
-    geo = gnss.signal_geometry(nav.r_e, tow, ephs, range(1, 25), elevation_mask_deg=5.0)
+    ephs = nominal_constellation(2300, 345600.0)
+    geo = signal_geometry(nav.r_e, tow, ephs, range(1, 25), elevation_mask_deg=5.0)
     return geo, np.flatnonzero(geo.visible)
 
 
 def _meas(geo, j, lever, t=0.0):
-    pr = tight.Pseudorange(t, prn=int(geo.prn[j]), rho_m=2.1e7, sigma_m=1.5,
-                           r_sat_e=geo.r_sat_e[j], sat_clock_m=gnss.C_LIGHT * geo.clock_bias_s[j],
+    pr = Pseudorange(t, prn=int(geo.prn[j]), rho_m=2.1e7, sigma_m=1.5,
+                           r_sat_e=geo.r_sat_e[j], sat_clock_m=C_LIGHT * geo.clock_bias_s[j],
                            lever_arm_p=lever)
-    rr = tight.RangeRate(t, prn=int(geo.prn[j]), rate_mps=-300.0, sigma_mps=0.05,
+    rr = RangeRate(t, prn=int(geo.prn[j]), rate_mps=-300.0, sigma_mps=0.05,
                          r_sat_e=geo.r_sat_e[j], v_sat_e=geo.v_sat_e[j],
-                         sat_drift_mps=gnss.C_LIGHT * geo.clock_drift_s_per_s[j],
+                         sat_drift_mps=C_LIGHT * geo.clock_drift_s_per_s[j],
                          lever_arm_p=lever)
     return pr, rr
 
@@ -116,7 +134,7 @@ def _fd_jacobian(m, nav, omega, clk, layout: StateLayout) -> tuple[np.ndarray, n
     return Hn, tol
 
 
-@pytest.mark.parametrize("layout", [tight.TIGHT17, tight.TIGHT20,
+@pytest.mark.parametrize("layout", [TIGHT17, TIGHT20,
                                     NAV15.extended("dw0_p", 3).extended("clk", 2)],
                          ids=["17", "20", "turn-on"])
 def test_jacobians_against_finite_differences(layout):
@@ -143,19 +161,19 @@ def test_jacobians_against_finite_differences(layout):
 
 def test_h_structure_and_independent_models():
     """H rows are -u (position) and -u/k (velocity) and 1 on the clock; predict equals
-    gnss.pseudorange_model / range_rate_model at the antenna."""
+    pseudorange_model / range_rate_model at the antenna."""
     nav = NavState.from_geodetic(0.0, LAT, LON, HEIGHT, v_n=[12.0, -5.0, 0.3], roll=0.1,
                                  pitch=-0.05, yaw=1.0)
     omega = np.array([0.02, -0.01, 0.3])
     lever = np.array([0.3, -0.2, -1.2])
     geo, vis = _satellites(nav)
-    lay = tight.TIGHT17
+    lay = TIGHT17
     clk = np.array([1.0e4, 50.0])
     r_ant = nav.r_e + nav.C_pe @ lever
     v_ant = (nav.v_e + nav.C_pe @ np.cross(omega, lever)
              - np.cross([0, 0, 7.292115e-5], nav.C_pe @ lever))
-    pr_model = gnss.pseudorange_model(r_ant, clk[0], geo)
-    rr_model = gnss.range_rate_model(r_ant, v_ant, clk[1], geo)
+    pr_model = pseudorange_model(r_ant, clk[0], geo)
+    rr_model = range_rate_model(r_ant, v_ant, clk[1], geo)
     for j in vis:
         pr, rr = _meas(geo, j, lever)
         u = (geo.r_sat_e[j] - r_ant) / np.linalg.norm(geo.r_sat_e[j] - r_ant)
@@ -173,23 +191,23 @@ def test_h_structure_and_independent_models():
 
 @pytest.fixture(scope="module")
 def trajectory():
-    return simulate.Trajectory.from_segments(LAT, LON, HEIGHT, 0.0, np.radians(30.0),
+    return Trajectory.from_segments(LAT, LON, HEIGHT, 0.0, np.radians(30.0),
                                              drive_segments(240.0), vehicle="car")
 
 
 @pytest.fixture(scope="module")
 def short_drive(trajectory):
-    return tight.drive_scenario(180.0, INDUSTRIAL, imu_rate_hz=RATE, rng=5,
+    return drive_scenario(180.0, INDUSTRIAL, imu_rate_hz=RATE, rng=5,
                                 trajectory=trajectory)
 
 
 def test_simulated_observables_match_the_model(short_drive):
     """Residuals against the models at the true antenna and clock are N(0, sigma^2)."""
     sim, obs = short_drive.sim, short_drive.obs
-    geo = gnss.signal_geometry(sim.r_ant_e, obs.tow, short_drive.ephemerides, obs.prn)
-    z_pr = (obs.pseudorange_m - gnss.pseudorange_model(sim.r_ant_e, sim.clock_bias_m, geo)
+    geo = signal_geometry(sim.r_ant_e, obs.tow, short_drive.ephemerides, obs.prn)
+    z_pr = (obs.pseudorange_m - pseudorange_model(sim.r_ant_e, sim.clock_bias_m, geo)
             ) / obs.sigma_pr_m
-    z_rr = (obs.range_rate_mps - gnss.range_rate_model(sim.r_ant_e, sim.v_ant_e,
+    z_rr = (obs.range_rate_mps - range_rate_model(sim.r_ant_e, sim.v_ant_e,
                                                        sim.clock_drift_mps, geo)
             ) / obs.sigma_rr_mps
     for z in (z_pr, z_rr):
@@ -209,8 +227,8 @@ def test_simulated_observables_match_the_model(short_drive):
 
 
 def test_visibility_windows(trajectory):
-    w = [tight.VisibilityWindow(20.0, 40.0, 2), tight.VisibilityWindow(50.0, 60.0, (10, 11))]
-    ts = tight.drive_scenario(80.0, INDUSTRIAL, imu_rate_hz=RATE, rng=1, trajectory=trajectory,
+    w = [VisibilityWindow(20.0, 40.0, 2), VisibilityWindow(50.0, 60.0, (10, 11))]
+    ts = drive_scenario(80.0, INDUSTRIAL, imu_rate_hz=RATE, rng=1, trajectory=trajectory,
                               windows=w)
     obs, el = ts.obs, ts.sim.elevation
     for k, tk in enumerate(obs.t):
@@ -224,12 +242,12 @@ def test_visibility_windows(trajectory):
         else:
             assert seen.sum() >= 6
     with pytest.raises(ValueError):
-        tight.VisibilityWindow(5.0, 5.0, 2)
+        VisibilityWindow(5.0, 5.0, 2)
 
 
 def test_single_point_solution_is_consistent(short_drive):
     sim, obs = short_drive.sim, short_drive.obs
-    sol = tight.single_point(obs, short_drive.ephemerides)
+    sol = single_point(obs, short_drive.ephemerides)
     assert sol.valid_r.all() and sol.valid_v.all()
     n = len(obs)
     for err, cov in ((sol.r_e - sim.r_ant_e, sol.cov_r_e), (sol.v_e - sim.v_ant_e, sol.cov_v_e)):
@@ -242,24 +260,24 @@ def test_single_point_solution_is_consistent(short_drive):
         assert lo < np.mean((err / sig) ** 2) < hi
     assert np.all((sol.pdop > 1.0) & (sol.pdop < 10.0))
     # noise-free observables: exact to the Gauss-Newton tolerance
-    geo = gnss.signal_geometry(sim.r_ant_e, obs.tow, short_drive.ephemerides, obs.prn)
+    geo = signal_geometry(sim.r_ant_e, obs.tow, short_drive.ephemerides, obs.prn)
     exact = dataclasses.replace(
         obs, pseudorange_m=np.where(np.isfinite(obs.pseudorange_m),
-                                     gnss.pseudorange_model(sim.r_ant_e, sim.clock_bias_m, geo),
+                                     pseudorange_model(sim.r_ant_e, sim.clock_bias_m, geo),
                                      np.nan))
-    sol0 = tight.single_point(exact, short_drive.ephemerides)
+    sol0 = single_point(exact, short_drive.ephemerides)
     assert np.abs(sol0.r_e - sim.r_ant_e).max() < 1e-3
     assert np.abs(sol0.clock_bias_m - sim.clock_bias_m).max() < 1e-3
 
 
 def test_no_solution_with_fewer_than_four(trajectory):
-    ts = tight.drive_scenario(60.0, INDUSTRIAL, imu_rate_hz=RATE, rng=2, trajectory=trajectory,
-                              windows=[tight.VisibilityWindow(20.0, 30.0, 3)])
-    sol = tight.single_point(ts.obs, ts.ephemerides)
+    ts = drive_scenario(60.0, INDUSTRIAL, imu_rate_hz=RATE, rng=2, trajectory=trajectory,
+                              windows=[VisibilityWindow(20.0, 30.0, 3)])
+    sol = single_point(ts.obs, ts.ephemerides)
     inside = (ts.obs.t >= 20.0) & (ts.obs.t <= 30.0)
     assert not sol.valid_r[inside].any() and sol.valid_r[~inside].all()
     assert np.isnan(sol.r_e[inside]).all()
-    meas = tight.point_measurements(sol, ts.sim.lever_arm_p)
+    meas = point_measurements(sol, ts.sim.lever_arm_p)
     assert len(meas) == 2 * (~inside).sum()
     assert not any(20.0 <= m.t <= 30.0 for m in meas)
 
@@ -267,13 +285,13 @@ def test_no_solution_with_fewer_than_four(trajectory):
 def test_initial_clock_linear_error_model(short_drive):
     """The clock from the first epoch: error J dx for an INS error dx (plus the noise)."""
     sim, obs = short_drive.sim, short_drive.obs
-    tm = tight.build_measurements(obs, short_drive.ephemerides, sim.r_ant_e,
+    tm = build_measurements(obs, short_drive.ephemerides, sim.r_ant_e,
                                   lever_arm_p=sim.lever_arm_p)
     truth0 = short_drive.scenario.truth0
-    lay = tight.TIGHT17
-    at_truth = tight.initial_clock(tm.by_epoch[0], truth0, lay)
+    lay = TIGHT17
+    at_truth = initial_clock(tm.by_epoch[0], truth0, lay)
     dx = lay.pack(dx_e=[3.0, -2.0, 4.0], dv_e=[0.1, 0.05, -0.1], psi_e=[1e-3, -2e-3, 5e-3])
-    off = tight.initial_clock(tm.by_epoch[0], inject_error(truth0, dx, lay), lay)
+    off = initial_clock(tm.by_epoch[0], inject_error(truth0, dx, lay), lay)
     pred = np.array([at_truth.bias_m, at_truth.drift_mps]) + off.J @ dx
     assert abs(off.bias_m - pred[0]) < 1e-5 and abs(off.drift_mps - pred[1]) < 1e-7
     true_clk = np.array([sim.clock_bias_m[0], sim.clock_drift_mps[0]])
@@ -282,7 +300,7 @@ def test_initial_clock_linear_error_model(short_drive):
     assert at_truth.n_pseudorange == at_truth.n_range_rate == obs.n_visible[0]
     # P0 from the linear model: the clock-position cross-covariance is J P
     P = np.diag(np.arange(1.0, lay.dim + 1))
-    P0 = tight.clock_covariance(P, off)
+    P0 = clock_covariance(P, off)
     np.testing.assert_allclose(P0[lay["clk"], :15], off.J[:, :15] @ P[:15, :15], rtol=1e-12)
     np.linalg.cholesky(P0)
 
@@ -307,7 +325,7 @@ def _start(sc, seed: int) -> NavState:
     return inject_error(sc.truth0, dx0, NAV15)
 
 
-def _approx_positions(sol: tight.PointSolutions, fallback: np.ndarray) -> np.ndarray:
+def _approx_positions(sol: PointSolutions, fallback: np.ndarray) -> np.ndarray:
     r = sol.r_e.copy()
     for k in range(len(r)):
         if not sol.valid_r[k]:
@@ -315,20 +333,20 @@ def _approx_positions(sol: tight.PointSolutions, fallback: np.ndarray) -> np.nda
     return r
 
 
-def _both(ts: tight.TightScenario, seed: int, clock: tight.ClockModel = tight.TCXO,
+def _both(ts: TightScenario, seed: int, clock: ClockModel = TCXO,
           layout: StateLayout = NAV15):
     """Loosely and tightly coupled on the same observables, the same INS layout
     (tight: plus the clock) and the same initial error."""
     sc, obs, lever = ts.scenario, ts.obs, ts.sim.lever_arm_p
-    sol = tight.single_point(obs, ts.ephemerides)
-    tm = tight.build_measurements(obs, ts.ephemerides, _approx_positions(sol, ts.sim.r_ant_e[0]),
+    sol = single_point(obs, ts.ephemerides)
+    tm = build_measurements(obs, ts.ephemerides, _approx_positions(sol, ts.sim.r_ant_e[0]),
                                   lever_arm_p=lever)
     nav0 = _start(sc, seed)
     cfg = ekf.FilterConfig(INDUSTRIAL, layout=layout, initial=INITIAL)
     res_l = ekf.ErrorStateEKF(nav0, cfg).run(
-        sc.t, sc.dtheta_p, sc.dv_p, tight.point_measurements(sol, lever, start=1),
+        sc.t, sc.dtheta_p, sc.dv_p, point_measurements(sol, lever, start=1),
         store_smoother=True)
-    kf = tight.tight_filter(nav0, INDUSTRIAL, tm.by_epoch[0], clock=clock, layout=layout,
+    kf = tight_filter(nav0, INDUSTRIAL, tm.by_epoch[0], clock=clock, layout=layout,
                             initial=INITIAL)
     res_t = kf.run(sc.t, sc.dtheta_p, sc.dv_p, tm.flat(1), store_smoother=True)
     return res_l, res_t, tm, kf
@@ -345,11 +363,11 @@ def monte_carlo(trajectory):
     states (NAV15 + clock) on the same data."""
     runs = []
     for seed in range(N_MC):
-        ts = tight.drive_scenario(DUR_MC, INDUSTRIAL, imu_rate_hz=RATE, rng=seed,
+        ts = drive_scenario(DUR_MC, INDUSTRIAL, imu_rate_hz=RATE, rng=seed,
                                   trajectory=trajectory)
         res_l, res_t, tm, _ = _both(ts, seed, layout=MC_LAYOUT)
         sc = ts.scenario
-        res_17 = tight.tight_filter(_start(sc, seed), INDUSTRIAL, tm.by_epoch[0], layout=NAV15,
+        res_17 = tight_filter(_start(sc, seed), INDUSTRIAL, tm.by_epoch[0], layout=NAV15,
                                     initial=INITIAL).run(sc.t, sc.dtheta_p, sc.dv_p, tm.flat(1),
                                                          store_smoother=True)
         runs.append({"ts": ts, "loose": res_l, "tight": res_t, "tight17": res_17, "tm": tm,
@@ -424,7 +442,7 @@ def test_innovations_consistent(monte_carlo):
             lo, hi = chi2.ppf([0.025, 0.975], n) / n
             assert lo <= nis.mean() <= hi, (run_kind, kind, nis.mean(), lo, hi)
             rejected = sum(r[run_kind].n_rejected(kind) for r in monte_carlo)
-            assert rejected <= poisson.ppf(0.999, (1 - tight.TIGHT_GATES[kind]) * n)
+            assert rejected <= poisson.ppf(0.999, (1 - TIGHT_GATES[kind]) * n)
 
 
 # --- two satellites for 60 s ----------------------------------------------------------------
@@ -439,10 +457,10 @@ def two_satellites(trajectory):
     an OCXO, whose bias coasts, so that each satellite constrains one direction."""
     runs = []
     for seed in range(3):
-        ts = tight.drive_scenario(220.0, INDUSTRIAL, imu_rate_hz=RATE, rng=100 + seed,
-                                  trajectory=trajectory, clock=tight.OCXO,
-                                  windows=[tight.VisibilityWindow(*TWO, (10, 11))])
-        res_l, res_t, _, _ = _both(ts, 100 + seed, tight.OCXO)
+        ts = drive_scenario(220.0, INDUSTRIAL, imu_rate_hz=RATE, rng=100 + seed,
+                                  trajectory=trajectory, clock=OCXO,
+                                  windows=[VisibilityWindow(*TWO, (10, 11))])
+        res_l, res_t, _, _ = _both(ts, 100 + seed, OCXO)
         runs.append((ts, res_l, res_t))
     return runs
 
@@ -471,15 +489,15 @@ def test_two_satellites(two_satellites, trajectory):
 def test_twenty_states_with_gravity(short_drive, trajectory):
     ts = short_drive
     sc = ts.scenario
-    sol = tight.single_point(ts.obs, ts.ephemerides)
-    tm = tight.build_measurements(ts.obs, ts.ephemerides, sol.r_e, lever_arm_p=ts.sim.lever_arm_p)
+    sol = single_point(ts.obs, ts.ephemerides)
+    tm = build_measurements(ts.obs, ts.ephemerides, sol.r_e, lever_arm_p=ts.sim.lever_arm_p)
     nav0 = _start(sc, 5)
     grav = GravitySpec.from_mgal(10.0, corr_time_s=3000.0)
-    kf = tight.tight_filter(nav0, INDUSTRIAL, tm.by_epoch[0], layout=tight.GRAV18,
+    kf = tight_filter(nav0, INDUSTRIAL, tm.by_epoch[0], layout=GRAV18,
                             gravity=grav, initial=INITIAL)
     assert kf.layout.dim == 20 and kf.layout.names[-1] == "clk"
     res = kf.run(sc.t, sc.dtheta_p, sc.dv_p, tm.flat(1))
-    kf17 = tight.tight_filter(nav0, INDUSTRIAL, tm.by_epoch[0], layout=NAV15, initial=INITIAL)
+    kf17 = tight_filter(nav0, INDUSTRIAL, tm.by_epoch[0], layout=NAV15, initial=INITIAL)
     res17 = kf17.run(sc.t, sc.dtheta_p, sc.dv_p, tm.flat(1))
     rms = []
     for r in (res, res17):
@@ -493,13 +511,13 @@ def test_open_loop_agrees_with_closed_loop(trajectory):
     (position to 5 %, clock to 0.1 m); open loop carries the clock drift in x."""
     from insgnss.imu import TACTICAL
 
-    ts = tight.drive_scenario(60.0, TACTICAL, imu_rate_hz=RATE, rng=3, trajectory=trajectory)
+    ts = drive_scenario(60.0, TACTICAL, imu_rate_hz=RATE, rng=3, trajectory=trajectory)
     sc = ts.scenario
-    sol = tight.single_point(ts.obs, ts.ephemerides)
-    tm = tight.build_measurements(ts.obs, ts.ephemerides, sol.r_e, lever_arm_p=ts.sim.lever_arm_p)
+    sol = single_point(ts.obs, ts.ephemerides)
+    tm = build_measurements(ts.obs, ts.ephemerides, sol.r_e, lever_arm_p=ts.sim.lever_arm_p)
     out = {}
     for closed in (True, False):
-        kf = tight.tight_filter(sc.truth0, TACTICAL, tm.by_epoch[0], closed_loop=closed)
+        kf = tight_filter(sc.truth0, TACTICAL, tm.by_epoch[0], closed_loop=closed)
         res = kf.run(sc.t, sc.dtheta_p, sc.dv_p, tm.flat(1))
         e = res.solution_epoch.r_e - trajectory.states(res.t_epoch).r_e
         clk = kf.aux_nominal["clk"] - kf.x[kf.layout["clk"]]  # nominal minus error estimate
@@ -517,10 +535,10 @@ def test_gate_rejects_a_faulty_satellite(monte_carlo):
     pr = obs.pseudorange_m.copy()
     pr[bad, j] += 100.0
     faulty = dataclasses.replace(obs, pseudorange_m=pr)
-    sol = tight.single_point(obs, ts.ephemerides)
-    tm = tight.build_measurements(faulty, ts.ephemerides, sol.r_e, lever_arm_p=ts.sim.lever_arm_p)
+    sol = single_point(obs, ts.ephemerides)
+    tm = build_measurements(faulty, ts.ephemerides, sol.r_e, lever_arm_p=ts.sim.lever_arm_p)
     sc = ts.scenario
-    kf = tight.tight_filter(_start(sc, 0), INDUSTRIAL, tm.by_epoch[0], layout=NAV15,
+    kf = tight_filter(_start(sc, 0), INDUSTRIAL, tm.by_epoch[0], layout=NAV15,
                             initial=INITIAL)
     res = kf.run(sc.t, sc.dtheta_p, sc.dv_p, tm.flat(1))
     rec = res.innovations["pseudorange"]
@@ -543,21 +561,21 @@ def test_bad_input(short_drive):
     ts = short_drive
     obs, ephs = ts.obs, ts.ephemerides
     # a satellite without an ephemeris: a clear error, or an explicit counted skip
-    no_eph = [e for e in gnss.nominal_constellation(2300, 345600.0) if e.prn != int(obs.prn[0])]
+    no_eph = [e for e in nominal_constellation(2300, 345600.0) if e.prn != int(obs.prn[0])]
     with pytest.raises(ValueError, match=f"PRN.*{int(obs.prn[0])}.*no ephemeris"):
-        tight.build_measurements(obs, no_eph, ts.sim.r_ant_e)
+        build_measurements(obs, no_eph, ts.sim.r_ant_e)
     with pytest.raises(ValueError, match="no ephemeris"):
-        tight.single_point(obs, no_eph)
-    tm = tight.build_measurements(obs, no_eph, ts.sim.r_ant_e, on_missing_ephemeris="skip")
+        single_point(obs, no_eph)
+    tm = build_measurements(obs, no_eph, ts.sim.r_ant_e, on_missing_ephemeris="skip")
     n_col = int(np.isfinite(obs.pseudorange_m[:, 0]).sum() * 2)
     assert tm.n_no_ephemeris == n_col and tm.prns_without_ephemeris == (int(obs.prn[0]),)
-    full = tight.build_measurements(obs, ephs, ts.sim.r_ant_e)
+    full = build_measurements(obs, ephs, ts.sim.r_ant_e)
     assert full.n_measurements - tm.n_measurements == n_col
     # non-finite pseudoranges: NaN is "not tracked" (skipped, counted); inf is refused
     pr = obs.pseudorange_m.copy()
     j = int(np.flatnonzero(np.isfinite(pr[5]))[0])
     pr[5, j] = np.nan
-    tm_nan = tight.build_measurements(dataclasses.replace(obs, pseudorange_m=pr), ephs,
+    tm_nan = build_measurements(dataclasses.replace(obs, pseudorange_m=pr), ephs,
                                       ts.sim.r_ant_e)
     assert tm_nan.n_missing == full.n_missing + 1
     assert tm_nan.n_measurements == full.n_measurements - 1
@@ -566,11 +584,11 @@ def test_bad_input(short_drive):
         dataclasses.replace(obs, pseudorange_m=pr)
     m = full.by_epoch[1][0]
     with pytest.raises(ValueError, match="rho_m.*finite"):
-        tight.Pseudorange(1.0, prn=3, rho_m=np.nan, r_sat_e=m.r_sat_e)
+        Pseudorange(1.0, prn=3, rho_m=np.nan, r_sat_e=m.r_sat_e)
     with pytest.raises(ValueError, match="sigma_m"):
-        tight.Pseudorange(1.0, prn=3, rho_m=2e7, sigma_m=0.0, r_sat_e=m.r_sat_e)
+        Pseudorange(1.0, prn=3, rho_m=2e7, sigma_m=0.0, r_sat_e=m.r_sat_e)
     with pytest.raises(ValueError, match="rate_mps.*finite"):
-        tight.RangeRate(1.0, prn=3, rate_mps=np.inf, r_sat_e=m.r_sat_e)
+        RangeRate(1.0, prn=3, rate_mps=np.inf, r_sat_e=m.r_sat_e)
     sig = obs.sigma_pr_m.copy()
     sig[3, int(np.flatnonzero(np.isfinite(obs.pseudorange_m[3]))[0])] = -1.0
     with pytest.raises(ValueError, match="sigma_pr_m"):
@@ -583,14 +601,14 @@ def test_bad_input(short_drive):
         m.jacobian(nav, np.zeros(3), NAV15)
     # an epoch outside the IMU span: the filter refuses it
     sc = ts.scenario
-    kf = tight.tight_filter(nav, INDUSTRIAL, full.by_epoch[0], initial=INITIAL)
+    kf = tight_filter(nav, INDUSTRIAL, full.by_epoch[0], initial=INITIAL)
     late = dataclasses.replace(full.by_epoch[1][0], t=float(sc.t[-1]) + 1.0)
     with pytest.raises(ValueError, match="inside the IMU span"):
         kf.run(sc.t, sc.dtheta_p, sc.dv_p, [late])
     with pytest.raises(ValueError, match="Pseudorange"):
-        tight.initial_clock([], nav, tight.TIGHT17)
+        initial_clock([], nav, TIGHT17)
     with pytest.raises(ValueError, match="r_approx_e"):
-        tight.build_measurements(obs, ephs, np.zeros((2, 3)))
+        build_measurements(obs, ephs, np.zeros((2, 3)))
 
 
 # --- the example -----------------------------------------------------------------------------

@@ -24,10 +24,10 @@ Conventions (the full page is ``docs/conventions.md``):
 Modules: :mod:`~insgnss.earth`, :mod:`~insgnss.attitude`,
 :mod:`~insgnss.strapdown`, :mod:`~insgnss.imu`, :mod:`~insgnss.errors`,
 :mod:`~insgnss.measurements`, :mod:`~insgnss.ekf`, :mod:`~insgnss.smoother`,
-:mod:`~insgnss.align`, :mod:`~insgnss.simulate`, :mod:`~insgnss.scenarios`,
-:mod:`~insgnss.gnss`, :mod:`~insgnss.tight`, :mod:`~insgnss.gravity_field`,
-:mod:`~insgnss.gravimetry`, :mod:`~insgnss.io`, :mod:`~insgnss.realdata`,
-:mod:`~insgnss.report`, :mod:`~insgnss.plots`.
+:mod:`~insgnss.align`, :mod:`~insgnss.sim.trajectory`, :mod:`~insgnss.sim.scenarios`,
+:mod:`~insgnss.gnss`, :mod:`~insgnss.gnss.tight`, :mod:`~insgnss.sim.gravity_field`,
+:mod:`~insgnss.workflows.gravimetry`, :mod:`~insgnss.io`, :mod:`~insgnss.workflows.realdata`,
+:mod:`~insgnss.analysis.report`, :mod:`~insgnss.analysis.plots`.
 """
 
 from ._validate import InsGnssWarning, NumericalWarning

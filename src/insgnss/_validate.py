@@ -89,3 +89,14 @@ def increasing_times(t: ArrayLike, name: str = "t") -> NDArray[np.float64]:
                 f"after {name}[{k}] = {arr[k]!r}"
             )
     return arr
+
+
+def readonly(a: NDArray) -> NDArray:
+    """Mark an array read-only and return it (for arrays held by frozen results)."""
+    a.setflags(write=False)
+    return a
+
+
+def interp_rows(t: NDArray, tq: NDArray, y: NDArray) -> NDArray:
+    """Linear interpolation of every column of ``y`` (n, k) from times ``t`` to ``tq``."""
+    return np.stack([np.interp(tq, t, y[:, i]) for i in range(y.shape[1])], axis=1)

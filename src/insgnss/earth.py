@@ -329,3 +329,16 @@ def somigliana(lat: ArrayLike) -> NDArray[np.float64]:
     k = B * GAMMA_P / (A * GAMMA_E) - 1.0
     s2 = np.sin(lat) ** 2
     return GAMMA_E * (1.0 + k * s2) / np.sqrt(1.0 - E2 * s2)
+
+
+def offset_latlon(
+    lat0: float, lon0: float, north_m: ArrayLike, east_m: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Latitude and longitude [rad] at north/east offsets [m] from ``(lat0, lon0)``.
+
+    First order in the offsets, with the meridian and prime-vertical radii of
+    :func:`radii` at ``lat0`` (good to metres over tens of kilometres).
+    """
+    M, N = radii(lat0)
+    return (lat0 + np.asarray(north_m, dtype=float) / M,
+            lon0 + np.asarray(east_m, dtype=float) / (N * np.cos(lat0)))

@@ -1,6 +1,6 @@
 """IMU error specification: one object, filled in from a datasheet, SI inside.
 
-The same :class:`ImuSpec` drives the simulator (:mod:`insgnss.simulate`) and the
+The same :class:`ImuSpec` drives the simulator (:mod:`insgnss.sim.trajectory`) and the
 filter's error model (:mod:`insgnss.errors`), so the simulated sensors and the
 model the filter assumes cannot disagree by accident.
 
@@ -208,6 +208,30 @@ NAVIGATION = ImuSpec.from_datasheet(
     gyro_bias_turn_on_deg_per_hr=0.005,
     accel_bias_turn_on_ug=25.0,
     name="navigation",
+)
+
+#: The IMU of the survey: navigation grade, the numbers of :data:`NAVIGATION`
+#: (gyros: ARW 0.002 deg/sqrt(h), in-run bias 0.003 deg/h, turn-on 0.005 deg/h, the
+#: Honeywell HG9900 class; accelerometers: VRW 0.0008 m/s/sqrt(h) = 13 ug/sqrt(Hz),
+#: turn-on bias 25 ug) except the accelerometers' in-run bias: a Gauss-Markov process of
+#: 1 ug over 1 h instead of 10 ug. NAVIGATION's 10 ug / 1 h drifts by about 7 ug in
+#: 15 minutes, a random walk that no filter can tell from long-wavelength gravity
+#: (Becker and Becker 2015, "A study of non-stochastic IMU errors in strapdown airborne
+#: gravimetry", DGON ISS: in-flight accelerometer bias changes are inseparable from
+#: gravity changes); gravimetry needs thermally stabilised, calibrated accelerometers
+#: whose in-run stability is at the ug level (navigation-grade accelerometers span
+#: 1-1000 ug bias stability, Jekeli 2001, "Inertial Navigation Systems with Geodetic
+#: Applications"). ``docs/gravimetry.md`` gives the result with NAVIGATION itself.
+GRAVIMETRY_IMU = ImuSpec.from_datasheet(
+    arw_deg_per_rt_hr=0.002,
+    vrw_m_per_s_per_rt_hr=0.0008,
+    gyro_bias_deg_per_hr=0.003,
+    gyro_bias_corr_time_s=3600.0,
+    accel_bias_ug=1.0,
+    accel_bias_corr_time_s=3600.0,
+    gyro_bias_turn_on_deg_per_hr=0.005,
+    accel_bias_turn_on_ug=25.0,
+    name="navigation (gravimetry accelerometers)",
 )
 
 GRADES = {s.name: s for s in (CONSUMER_MEMS, INDUSTRIAL, TACTICAL, NAVIGATION)}

@@ -217,7 +217,8 @@ def smooth(result: FilterResult) -> SmoothedResult:
 
     Examples
     --------
-    >>> from insgnss import scenarios, ekf
+    >>> from insgnss import ekf
+    >>> from insgnss.sim import scenarios
     >>> from insgnss.imu import TACTICAL
     >>> sc = scenarios.car_drive(30.0, TACTICAL, rng=0)
     >>> kf = ekf.ErrorStateEKF(sc.truth0, ekf.FilterConfig(TACTICAL))

@@ -30,36 +30,54 @@ Conventions
 from __future__ import annotations
 
 import dataclasses
-import datetime as _dt
-import gzip
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validate import as_array
-from .earth import J2 as _J2
-from .earth import A as _A_WGS84
-from .earth import C_ne, ecef_to_geodetic
+from .._validate import as_array
+from ..earth import C_ne, ecef_to_geodetic
+from .time import SECONDS_PER_WEEK
+
+__all__ = [
+    "C_LIGHT",
+    "MU_GPS",
+    "OMEGA_E_DOT_GPS",
+    "F_REL",
+    "L1_HZ",
+    "L1_WAVELENGTH",
+    "Ephemeris",
+    "EphemerisTable",
+    "EphemerisLike",
+    "as_ephemeris_table",
+    "SatelliteStates",
+    "satellite_states",
+    "elevation_azimuth",
+    "Geometry",
+    "signal_geometry",
+    "pseudorange_model",
+    "range_rate_model",
+]
+
 
 C_LIGHT = 299792458.0  #: speed of light in vacuum [m/s] (IS-GPS-200)
+
+
 MU_GPS = 3.986005e14  #: Earth's gravitational constant of IS-GPS-200 [m^3/s^2]
+
+
 OMEGA_E_DOT_GPS = 7.2921151467e-5  #: Earth rotation rate of IS-GPS-200 [rad/s]
+
+
 F_REL = -4.442807633e-10  #: relativistic clock constant -2 sqrt(mu)/c^2 [s/m^(1/2)]
-SECONDS_PER_WEEK = 604800.0
-HALF_WEEK = 302400.0
+
+
 L1_HZ = 1575.42e6  #: GPS L1 carrier frequency [Hz]
+
+
 L1_WAVELENGTH = C_LIGHT / L1_HZ  #: GPS L1 wavelength [m]
-
-_GPS_EPOCH = _dt.date(1980, 1, 6)
-
-
-# ---------------------------------------------------------------------------
-# Ephemeris records
-# ---------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -217,7 +235,7 @@ class EphemerisTable:
 EphemerisLike = Ephemeris | Sequence[Ephemeris] | EphemerisTable
 
 
-def _as_table(ephemerides: EphemerisLike) -> EphemerisTable:
+def as_ephemeris_table(ephemerides: EphemerisLike) -> EphemerisTable:
     if isinstance(ephemerides, EphemerisTable):
         return ephemerides
     return EphemerisTable.from_records(ephemerides)
@@ -261,11 +279,6 @@ def _select(
                 )
         idx[mask] = cand[best]
     return idx
-
-
-# ---------------------------------------------------------------------------
-# Satellite states
-# ---------------------------------------------------------------------------
 
 
 class SatelliteStates(NamedTuple):
@@ -410,18 +423,13 @@ def satellite_states(
     >>> bool(abs(np.linalg.norm(s.r_e[0]) - 5153.7**2) < 0.011 * 5153.7**2)
     True
     """
-    table = _as_table(ephemerides)
+    table = as_ephemeris_table(ephemerides)
     prn_arr = _as_prn(prn)
     t = as_array(t_tx_gps, "t_tx_gps")
     prn_b, t_b = np.broadcast_arrays(prn_arr, t)
     idx = _select(table, prn_b, t_b, max_age_s)
     f = {k: v[idx] for k, v in table.fields.items()}
     return _states(f, t_b, apply_tgd)
-
-
-# ---------------------------------------------------------------------------
-# Receiver-satellite geometry
-# ---------------------------------------------------------------------------
 
 
 def _rot_z(r: NDArray[np.float64], theta: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -613,7 +621,7 @@ def signal_geometry(
     mask = float(elevation_mask_deg)
     if not np.isfinite(mask) or abs(mask) > 90.0:
         raise ValueError(f"Expected `elevation_mask_deg` in [-90, 90] deg, got {mask!r}")
-    table = _as_table(ephemerides)
+    table = as_ephemeris_table(ephemerides)
     shape = t.shape + prn.shape
     t_m = np.broadcast_to(t[..., None], shape)
     prn_m = np.broadcast_to(prn, shape)
@@ -654,11 +662,6 @@ def signal_geometry(
         visible=el >= mask_rad,
         elevation_mask=mask_rad,
     )
-
-
-# ---------------------------------------------------------------------------
-# Measurement models
-# ---------------------------------------------------------------------------
 
 
 def pseudorange_model(
@@ -741,472 +744,3 @@ def range_rate_model(
     num = np.sum(u * (v_s - v_rx[..., None, :]), axis=-1)
     g = num / (1.0 + np.sum(u * v_inertial, axis=-1) / C_LIGHT)
     return g + d[..., None] - C_LIGHT * geometry.clock_drift_s_per_s * (1.0 - g / C_LIGHT)
-
-
-# ---------------------------------------------------------------------------
-# Nominal constellation
-# ---------------------------------------------------------------------------
-
-
-def _frac(x: NDArray[np.float64]) -> NDArray[np.float64]:
-    return x - np.floor(x)
-
-
-def nominal_constellation(
-    week: int,
-    toe: float,
-    n_sats: int = 24,
-    *,
-    rng: np.random.Generator | int | None = None,
-    harmonics: bool = False,
-) -> list[Ephemeris]:
-    """A GPS-like constellation of broadcast records, for simulation.
-
-    Six planes 60 deg apart in right ascension, inclination 55 deg,
-    ``sqrtA = 5153.7 m^(1/2)`` (a = 26 560.6 km, period 43 079 s, near half a
-    sidereal day). Satellite j (PRN j + 1) is in plane ``j % 6``, slot
-    ``j // 6``; slots are spaced evenly in argument of latitude and the planes
-    are phased by 15 deg (Walker 24/6/1 for 24 satellites; up to 31 fill the
-    planes round-robin). The node drifts at the J2 rate
-    ``-3/2 n J2 (a_E/a)^2 cos i`` (~ -7.9e-9 rad/s); ``delta_n = idot = 0``.
-
-    With ``rng=None`` the result is deterministic: eccentricities 0.002-0.010
-    and arguments of perigee spread by a golden-ratio sequence, clock offsets
-    within +-0.1 ms, drifts within +-5e-12 s/s, T_GD within +-5 ns. With an
-    ``rng`` those are drawn at random instead (e 0.001-0.015, inclination
-    55 +- 1 deg, node and slot jitter 0.5 deg, |af0| < 0.5 ms, |af1| < 1e-11,
-    |tgd| < 1e-8 s).
-
-    Parameters
-    ----------
-    week : int
-        GPS week of ``toe``.
-    toe : float
-        Reference time of ephemeris and clock, seconds of week [s].
-    n_sats : int, default 24
-        Number of satellites, 24..31; PRNs 1..n_sats.
-    rng : numpy.random.Generator, int or None
-        Source of the random parameters; None for the deterministic set.
-    harmonics : bool, default False
-        Give the harmonic correction terms typical magnitudes (crs 100 m,
-        crc 200 m, cuc/cus 5e-6 rad, cic/cis 1e-7 rad) instead of zero.
-
-    Returns
-    -------
-    list of Ephemeris
-        One record per satellite, ``toc = toe``.
-
-    Examples
-    --------
-    >>> ephs = nominal_constellation(2300, 0.0, n_sats=31)
-    >>> len(ephs), ephs[0].prn, round(float(np.degrees(ephs[0].i0)), 1)
-    (31, 1, 55.0)
-    """
-    if int(week) != week or week < 0:
-        raise ValueError(f"Expected `week` to be a non-negative integer, got {week!r}")
-    toe = float(toe)
-    if not 0.0 <= toe < SECONDS_PER_WEEK:
-        raise ValueError(f"Expected `toe` in [0, 604800) s of week, got {toe!r}")
-    if int(n_sats) != n_sats or not 24 <= n_sats <= 31:
-        raise ValueError(f"Expected `n_sats` to be an integer in 24..31, got {n_sats!r}")
-    n = int(n_sats)
-    j = np.arange(n)
-    plane = j % 6
-    slot = j // 6
-    per_plane = np.bincount(plane, minlength=6)[plane]
-    sqrtA = np.full(n, 5153.7)
-    inc = np.full(n, np.radians(55.0))
-    raan = np.radians(60.0) * plane
-    u0 = 2.0 * np.pi * slot / per_plane + np.radians(15.0) * plane
-    golden = (np.sqrt(5.0) - 1.0) / 2.0
-    if rng is None:
-        e = 0.002 + 0.008 * _frac((j + 1) * golden)
-        argp = 2.0 * np.pi * _frac((j + 1) * np.sqrt(2.0)) - np.pi
-        af0 = 2e-4 * (_frac((j + 1) * np.sqrt(3.0)) - 0.5)
-        af1 = 1e-11 * (_frac((j + 1) * np.sqrt(5.0)) - 0.5)
-        tgd = 1e-8 * (_frac((j + 1) * np.sqrt(7.0)) - 0.5)
-        hphase = 2.0 * np.pi * _frac((j + 1) * np.sqrt(11.0))
-    else:
-        gen = np.random.default_rng(rng)
-        e = gen.uniform(0.001, 0.015, n)
-        argp = gen.uniform(-np.pi, np.pi, n)
-        inc = inc + np.radians(gen.normal(0.0, 1.0, n))
-        raan = raan + np.radians(gen.normal(0.0, 0.5, n))
-        u0 = u0 + np.radians(gen.normal(0.0, 0.5, n))
-        af0 = gen.uniform(-5e-4, 5e-4, n)
-        af1 = gen.uniform(-1e-11, 1e-11, n)
-        tgd = gen.uniform(-1e-8, 1e-8, n)
-        hphase = gen.uniform(0.0, 2.0 * np.pi, n)
-    a = sqrtA**2
-    n0 = np.sqrt(MU_GPS / a**3)
-    omega_dot = -1.5 * n0 * _J2 * (_A_WGS84 / a) ** 2 * np.cos(inc)
-    # small e: mean ~ true anomaly, so M0 = u0 - omega puts the slot where intended
-    M0 = np.mod(u0 - argp + np.pi, 2.0 * np.pi) - np.pi
-    # IS-GPS-200: the node's right ascension in the inertial frame aligned with ECEF at the
-    # start of the week is OMEGA0 + OMEGADOT tk, so OMEGA0 is the plane's node at toe
-    omega0 = np.mod(raan + np.pi, 2.0 * np.pi) - np.pi
-    h = 1.0 if harmonics else 0.0
-    ch, sh = np.cos(hphase), np.sin(hphase)
-    return [
-        Ephemeris(
-            prn=int(k + 1),
-            toe=toe,
-            toc=toe,
-            week=int(week),
-            sqrtA=float(sqrtA[k]),
-            e=float(e[k]),
-            M0=float(M0[k]),
-            delta_n=0.0,
-            omega0=float(omega0[k]),
-            i0=float(inc[k]),
-            omega=float(argp[k]),
-            omega_dot=float(omega_dot[k]),
-            idot=0.0,
-            cuc=h * 5e-6 * float(ch[k]),
-            cus=h * 5e-6 * float(sh[k]),
-            crc=h * 200.0 * float(ch[k]),
-            crs=h * 100.0 * float(sh[k]),
-            cic=h * 1e-7 * float(ch[k]),
-            cis=h * 1e-7 * float(sh[k]),
-            af0=float(af0[k]),
-            af1=float(af1[k]),
-            af2=0.0,
-            tgd=float(tgd[k]),
-        )
-        for k in range(n)
-    ]
-
-
-# ---------------------------------------------------------------------------
-# RINEX 3.0x readers
-# ---------------------------------------------------------------------------
-
-
-def gps_week_tow(
-    year: int, month: int, day: int, hour: int = 0, minute: int = 0, second: float = 0.0
-) -> tuple[int, float]:
-    """GPS week and seconds of week of a calendar date-time given in GPS time.
-
-    Examples
-    --------
-    >>> gps_week_tow(2024, 3, 7, 2, 0, 0.0)
-    (2304, 352800.0)
-    """
-    days = (_dt.date(int(year), int(month), int(day)) - _GPS_EPOCH).days
-    week, dow = divmod(days, 7)
-    return int(week), dow * 86400.0 + hour * 3600.0 + minute * 60.0 + float(second)
-
-
-def _open_text(path: str | Path) -> list[str]:
-    path = Path(path)
-    raw = path.read_bytes()
-    if raw[:2] == b"\x1f\x8b":
-        raw = gzip.decompress(raw)
-    return raw.decode("ascii", errors="replace").splitlines()
-
-
-def _header(lines: list[str], path: str | Path, kind: str) -> tuple[int, float, str]:
-    """Check the RINEX VERSION / TYPE line; return (index after header, version, system)."""
-    if not lines or "RINEX VERSION / TYPE" not in lines[0]:
-        raise ValueError(f"{path}: expected a RINEX file starting with 'RINEX VERSION / TYPE'")
-    first = lines[0]
-    try:
-        version = float(first[:9])
-    except ValueError:
-        raise ValueError(f"{path}: cannot read the RINEX version from {first[:9]!r}") from None
-    if not 3.0 <= version < 4.0:
-        raise ValueError(f"{path}: expected RINEX version 3.0x, got {version}")
-    if first[20:21] != kind:
-        raise ValueError(f"{path}: expected RINEX file type {kind!r}, got {first[20:21]!r}")
-    system = first[40:41] or "G"
-    for k, line in enumerate(lines):
-        if "END OF HEADER" in line[60:]:
-            return k + 1, version, system
-    raise ValueError(f"{path}: no 'END OF HEADER' line")
-
-
-# (start, width) of year, month, day, hour, minute (, second) in epoch lines
-_NAV_EPOCH_COLUMNS = ((4, 4), (9, 2), (12, 2), (15, 2), (18, 2), (21, 2))
-_OBS_EPOCH_COLUMNS = ((2, 4), (7, 2), (10, 2), (13, 2), (16, 2))
-
-
-def _ints(line: str, columns: tuple[tuple[int, int], ...]) -> list[int]:
-    return [int(line[c : c + w]) for c, w in columns]
-
-
-def _num(text: str, path: str | Path, lineno: int) -> float:
-    text = text.strip()
-    if not text:
-        return float("nan")
-    try:
-        return float(text.replace("D", "E").replace("d", "e"))
-    except ValueError:
-        raise ValueError(f"{path}:{lineno}: cannot read a number from {text!r}") from None
-
-
-def read_rinex_nav(path: str | Path) -> list[Ephemeris]:
-    """Read the GPS LNAV records of a RINEX 3.0x navigation file.
-
-    A self-contained fixed-column reader (RINEX 3.04/3.05 section 6 and
-    table A4); mixed-constellation files are accepted and their non-GPS
-    records skipped, ``D`` exponents and gzip compression are handled. Angles
-    are stored by RINEX in radians already, so no conversion is applied. The
-    GPS week is the continuous week of the file ("to go with TOE"). Records
-    with blank orbit fields are rejected.
-
-    Parameters
-    ----------
-    path : str or Path
-        The navigation file (``*.rnx``, ``*.YYn``, optionally gzipped).
-
-    Returns
-    -------
-    list of Ephemeris
-        In file order.
-
-    Raises
-    ------
-    ValueError
-        Not RINEX 3.0x navigation data, or a malformed record (the message
-        gives the line number).
-    """
-    lines = _open_text(path)
-    start, _, _ = _header(lines, path, "N")
-    out: list[Ephemeris] = []
-    k = start
-    while k < len(lines):
-        line = lines[k]
-        if not line.strip():
-            k += 1
-            continue
-        if line[0] == " ":
-            raise ValueError(f"{path}:{k + 1}: expected the start of a navigation record")
-        # a record is its first line plus the continuation lines that start with blanks
-        end = k + 1
-        while end < len(lines) and lines[end][:1] == " ":
-            end += 1
-        if line[0] == "G":
-            out.append(_nav_record(lines[k:end], path, k + 1))
-        k = end
-    return out
-
-
-def _nav_record(rec: list[str], path: str | Path, lineno: int) -> Ephemeris:
-    if len(rec) < 8:
-        raise ValueError(f"{path}:{lineno}: GPS navigation record has {len(rec)} lines, need 8")
-    head = rec[0]
-    try:
-        prn = int(head[1:3])
-        y, mo, d, hh, mi, ss = _ints(head, _NAV_EPOCH_COLUMNS)
-    except ValueError:
-        raise ValueError(f"{path}:{lineno}: cannot read PRN and epoch from {head[:23]!r}") from None
-    vals = [_num(head[c : c + 19], path, lineno) for c in (23, 42, 61)]
-    for m, line in enumerate(rec[1:8]):
-        line = line.ljust(80)
-        vals += [_num(line[c : c + 19], path, lineno + 1 + m) for c in (4, 23, 42, 61)]
-    # RINEX 3.04 table A4: SV/epoch/clock line, then broadcast orbits 1..7
-    (af0, af1, af2,
-     iode, crs, dn, M0,
-     cuc, e, cus, sqrtA,
-     toe, cic, omega0, cis,
-     i0, crc, omega, omega_dot,
-     idot, _l2_codes, week, _l2p_flag,
-     _ura, health, tgd, _iodc) = vals[:27]  # fmt: skip
-    needed = (af0, af1, af2, crs, dn, M0, cuc, e, cus, sqrtA, toe, cic, omega0, cis, i0, crc,
-              omega, omega_dot, idot, week)
-    if not np.all(np.isfinite(needed)):
-        raise ValueError(f"{path}:{lineno}: GPS navigation record G{prn:02d} has blank fields")
-    _, toc = gps_week_tow(y, mo, d, hh, mi, ss)
-    return Ephemeris(
-        prn=prn, toe=toe, toc=toc, week=int(week), sqrtA=sqrtA, e=e, M0=M0, delta_n=dn,
-        omega0=omega0, i0=i0, omega=omega, omega_dot=omega_dot, idot=idot, cuc=cuc, cus=cus,
-        crc=crc, crs=crs, cic=cic, cis=cis, af0=af0, af1=af1, af2=af2,
-        tgd=0.0 if np.isnan(tgd) else tgd,
-        health=0 if np.isnan(health) else int(health),
-        iode=0 if np.isnan(iode) else int(iode),
-    )
-
-
-@dataclass(frozen=True)
-class ObsEpochs:
-    """GPS observations of a RINEX 3 file, one row per epoch, one column per PRN.
-
-    Missing observations are NaN.
-
-    Attributes
-    ----------
-    week : ndarray of int, shape (n,)
-        GPS week of each epoch.
-    tow : ndarray, shape (n,)
-        Receiver time tag of each epoch, GPS seconds of week [s] (receiver
-        time: it includes the receiver clock error).
-    prn : ndarray of int, shape (m,)
-        PRNs of the columns, ascending.
-    pseudorange_m : ndarray, shape (n, m)
-        Code pseudorange [m] (``C1C`` unless chosen otherwise).
-    doppler_hz : ndarray, shape (n, m)
-        Doppler [Hz] (``D1C``); range rate = ``-L1_WAVELENGTH * doppler_hz``.
-    cn0_dbhz : ndarray, shape (n, m)
-        Carrier-to-noise density [dB-Hz] (``S1C``).
-    approx_r_e : ndarray, shape (3,)
-        ``APPROX POSITION XYZ`` of the header [m] (NaN if absent).
-    codes : tuple of str
-        The observation codes read, (pseudorange, doppler, cn0).
-    """
-
-    week: NDArray[np.int64]
-    tow: NDArray[np.float64]
-    prn: NDArray[np.int64]
-    pseudorange_m: NDArray[np.float64]
-    doppler_hz: NDArray[np.float64]
-    cn0_dbhz: NDArray[np.float64]
-    approx_r_e: NDArray[np.float64]
-    codes: tuple[str, str, str]
-
-
-def read_rinex_obs(
-    path: str | Path,
-    *,
-    pseudorange_code: str = "C1C",
-    doppler_code: str = "D1C",
-    cn0_code: str = "S1C",
-) -> ObsEpochs:
-    """Read the GPS pseudoranges, Dopplers and C/N0 of a RINEX 3.0x observation file.
-
-    A self-contained fixed-column reader (RINEX 3.04/3.05 section 5): the GPS
-    ``SYS / # / OBS TYPES`` list gives the column of each code, epoch records
-    with flag 0 or 1 are read, event records (flags 2-6) are skipped with their
-    lines. Other constellations are ignored. The time system must be GPS.
-
-    Parameters
-    ----------
-    path : str or Path
-        The observation file (optionally gzipped; not Hatanaka-compressed).
-    pseudorange_code, doppler_code, cn0_code : str
-        RINEX 3 observation codes to read. A code absent from the header gives
-        an all-NaN array, except ``pseudorange_code``, which must be present.
-
-    Returns
-    -------
-    ObsEpochs
-
-    Raises
-    ------
-    ValueError
-        Not RINEX 3.0x observation data, no GPS observation types, the
-        pseudorange code missing, a time system other than GPS, or a
-        malformed record (the message gives the line number).
-    """
-    lines = _open_text(path)
-    start, _, _ = _header(lines, path, "O")
-    types: list[str] = []
-    approx = np.full(3, np.nan)
-    sys_cur = ""
-    for k in range(1, start):
-        line = lines[k]
-        label = line[60:].strip()
-        if label == "SYS / # / OBS TYPES":
-            if line[0] != " ":
-                sys_cur = line[0]
-                if sys_cur == "G":
-                    types = []
-            if sys_cur == "G":
-                types += line[7:60].split()
-        elif label == "APPROX POSITION XYZ":
-            approx = np.array([_num(line[c : c + 14], path, k + 1) for c in (0, 14, 28)])
-        elif label == "TIME OF FIRST OBS":
-            ts = line[48:51].strip()
-            if ts not in ("", "GPS"):
-                raise ValueError(f"{path}:{k + 1}: expected GPS time system, got {ts!r}")
-    if not types:
-        raise ValueError(f"{path}: no GPS observation types ('G' SYS / # / OBS TYPES) in header")
-    if pseudorange_code not in types:
-        raise ValueError(
-            f"{path}: `pseudorange_code` {pseudorange_code!r} not among the GPS observation "
-            f"types {types}"
-        )
-    cols = [types.index(c) if c in types else -1 for c in (pseudorange_code, doppler_code,
-                                                           cn0_code)]
-    weeks: list[int] = []
-    tows: list[float] = []
-    rows: list[dict[int, tuple[float, float, float]]] = []
-    k = start
-    while k < len(lines):
-        line = lines[k]
-        if not line.strip():
-            k += 1
-            continue
-        if line[0] != ">":
-            raise ValueError(f"{path}:{k + 1}: expected an epoch record starting with '>'")
-        try:
-            flag = int(line[31:32] or "0")
-            nsat = int(line[32:35])
-        except ValueError:
-            raise ValueError(f"{path}:{k + 1}: cannot read epoch flag / satellite count") from None
-        if flag > 1:
-            k += 1 + nsat
-            continue
-        try:
-            y, mo, d, hh, mi = _ints(line, _OBS_EPOCH_COLUMNS)
-            sec = float(line[18:29])
-        except ValueError:
-            raise ValueError(f"{path}:{k + 1}: cannot read the epoch {line[2:29]!r}") from None
-        week, tow = gps_week_tow(y, mo, d, hh, mi, sec)
-        row: dict[int, tuple[float, float, float]] = {}
-        for m in range(1, nsat + 1):
-            if k + m >= len(lines):
-                raise ValueError(f"{path}:{k + 1}: epoch announces {nsat} satellites, file ends")
-            sl = lines[k + m]
-            if sl[:1] != "G":
-                continue
-            prn = int(sl[1:3])
-            v = [
-                _num(sl[3 + 16 * c : 3 + 16 * c + 14], path, k + m + 1) if c >= 0
-                else float("nan")
-                for c in cols
-            ]
-            row[prn] = (v[0], v[1], v[2])
-        weeks.append(week)
-        tows.append(tow)
-        rows.append(row)
-        k += 1 + nsat
-    prns = np.array(sorted({p for r in rows for p in r}), dtype=np.int64)
-    col = {int(p): i for i, p in enumerate(prns)}
-    data = np.full((3, len(rows), prns.size), np.nan)
-    for i, r in enumerate(rows):
-        for p, vals in r.items():
-            data[:, i, col[p]] = vals
-    return ObsEpochs(
-        week=np.array(weeks, dtype=np.int64),
-        tow=np.array(tows, dtype=np.float64),
-        prn=prns,
-        pseudorange_m=data[0],
-        doppler_hz=data[1],
-        cn0_dbhz=data[2],
-        approx_r_e=approx,
-        codes=(pseudorange_code, doppler_code, cn0_code),
-    )
-
-
-__all__ = [
-    "C_LIGHT",
-    "MU_GPS",
-    "OMEGA_E_DOT_GPS",
-    "F_REL",
-    "L1_HZ",
-    "L1_WAVELENGTH",
-    "Ephemeris",
-    "EphemerisTable",
-    "SatelliteStates",
-    "Geometry",
-    "ObsEpochs",
-    "satellite_states",
-    "elevation_azimuth",
-    "signal_geometry",
-    "pseudorange_model",
-    "range_rate_model",
-    "nominal_constellation",
-    "gps_week_tow",
-    "read_rinex_nav",
-    "read_rinex_obs",
-]

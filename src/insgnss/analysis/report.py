@@ -28,17 +28,19 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .attitude import dcm_to_rotvec
-from .measurements import wrap_angle
-from .strapdown import NavSeries
+from ..attitude import dcm_to_rotvec
+from ..measurements import wrap_angle
+from ..strapdown import NavSeries
 
 __all__ = [
-    "NavigationErrors",
     "ErrorSummary",
-    "OutageDrift",
-    "BiasEstimates",
+    "NavigationErrors",
+    "as_nav_series",
+    "reference_series",
     "navigation_errors",
+    "OutageDrift",
     "outage_drift",
+    "BiasEstimates",
     "bias_estimates",
     "sigma_ned",
 ]
@@ -148,7 +150,7 @@ class NavigationErrors:
         )
 
 
-def _as_nav(obj: Any, name: str) -> NavSeries:
+def as_nav_series(obj: Any, name: str) -> NavSeries:
     """A NavSeries from a NavSeries or anything with a ``nav`` NavSeries (FilterResult)."""
     if isinstance(obj, NavSeries):
         return obj
@@ -160,7 +162,7 @@ def _as_nav(obj: Any, name: str) -> NavSeries:
     )
 
 
-def _reference(truth: Any, t: NDArray) -> NavSeries:
+def reference_series(truth: Any, t: NDArray) -> NavSeries:
     """The reference at times ``t`` from a NavSeries (same times) or a callable."""
     if isinstance(truth, NavSeries):
         ref = truth
@@ -211,8 +213,8 @@ def navigation_errors(
     >>> np.round(e.pos_err_n[0], 6).tolist(), round(float(e.att_err_n[0, 2]), 9)
     ([0.0, 0.0, -1.0], -0.01)
     """
-    nav = _as_nav(solution, "solution")
-    ref = _reference(truth, nav.t)
+    nav = as_nav_series(solution, "solution")
+    ref = reference_series(truth, nav.t)
     C_ne = ref.C_ne
     C_en = np.swapaxes(C_ne, -1, -2)
     pos = np.einsum("nij,nj->ni", C_en, nav.r_e - ref.r_e)

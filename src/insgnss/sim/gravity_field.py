@@ -16,7 +16,7 @@ so it is curl-free everywhere and divergence-free outside the bodies.
 
 Each field is a callable ``field(r_e) -> dg_e`` of shape (n, 3) [m/s^2], the
 *true minus normal* gravity in ECEF axes, which is what
-:meth:`insgnss.simulate.Trajectory.from_segments` takes as
+:meth:`insgnss.sim.trajectory.Trajectory.from_segments` takes as
 ``gravity_disturbance``. Masses may be negative (density contrasts against
 the normal Earth), so a field's mean can be near zero.
 
@@ -33,25 +33,28 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import earth
-from ._validate import as_array, positive
+from .. import earth
+from .._validate import as_array, positive
 
 __all__ = [
-    "DisturbanceField",
     "G_NEWTON",
+    "DisturbanceField",
     "PointMasses",
     "Prisms",
     "FieldSum",
-    "FieldStatistics",
-    "random_point_masses",
     "disturbance_ned",
+    "random_point_masses",
+    "FieldStatistics",
     "field_statistics",
 ]
+
 
 #: Newtonian constant of gravitation [m^3 kg^-1 s^-2] (CODATA 2018).
 G_NEWTON = 6.67430e-11
 
+
 _CHUNK = 200_000  # evaluation points per vectorised pass
+
 
 #: A gravity disturbance field: ``dg_e(r_e (n, 3)) -> (n, 3)``, true minus normal [m/s^2].
 DisturbanceField = Callable[[NDArray[np.float64]], NDArray[np.float64]]
@@ -347,24 +350,15 @@ def random_point_masses(
     sign = rng.choice([-1.0, 1.0], n)
     # unit masses scaled so that each gives ~1 at its own distance; then scale globally
     mass = sign * depth**2 * rng.uniform(0.5, 1.5, n)
-    lat, lon = _offset(lat0, lon0, north, east)
+    lat, lon = earth.offset_latlon(lat0, lon0, north, east)
     pm = PointMasses.from_geodetic(lat, lon, depth, mass)
     grid = np.linspace(-extent_m / 2, extent_m / 2, 41)
     gn, ge = np.meshgrid(grid, grid, indexing="ij")
-    glat, glon = _offset(lat0, lon0, gn.ravel(), ge.ravel())
+    glat, glon = earth.offset_latlon(lat0, lon0, gn.ravel(), ge.ravel())
     r = earth.geodetic_to_ecef(glat, glon, np.full(glat.shape, float(height_m)))
     down = disturbance_ned(pm, r)[:, 2]
     scale = rms_mgal * 1e-5 / np.std(down)
     return PointMasses(pm.r_e, pm.mass * scale)
-
-
-def _offset(lat0: float, lon0: float, north: NDArray, east: NDArray) -> tuple[NDArray, NDArray]:
-    """Latitude and longitude at north/east offsets [m] from (lat0, lon0) (local radii)."""
-    sl = np.sin(lat0)
-    w2 = 1.0 - earth.E2 * sl * sl
-    rn = earth.A / np.sqrt(w2)
-    rm = rn * (1.0 - earth.E2) / w2
-    return lat0 + np.asarray(north) / rm, lon0 + np.asarray(east) / (rn * np.cos(lat0))
 
 
 class FieldStatistics(NamedTuple):
@@ -410,7 +404,7 @@ def field_statistics(
     component (means removed) is averaged along the north and the east grid
     lines; its first fall below ``1/e`` is the correlation distance of the
     first-order Gauss-Markov model (``exp(-d / D)`` covariance) that
-    :func:`insgnss.gravimetry.gravity_spec_from_field` makes of it.
+    :func:`insgnss.sim.airborne.gravity_spec_from_field` makes of it.
 
     Examples
     --------
@@ -424,7 +418,7 @@ def field_statistics(
     m = int(round(extent_m / spacing_m)) + 1
     grid = np.linspace(-extent_m / 2, extent_m / 2, m)
     gn, ge = np.meshgrid(grid, grid, indexing="ij")
-    lat, lon = _offset(lat0, lon0, gn.ravel(), ge.ravel())
+    lat, lon = earth.offset_latlon(lat0, lon0, gn.ravel(), ge.ravel())
     r = earth.geodetic_to_ecef(lat, lon, np.full(lat.shape, float(height_m)))
     ned = disturbance_ned(field, r).reshape(m, m, 3)
     down = ned[..., 2] - ned[..., 2].mean()

@@ -3,7 +3,7 @@
 Every function returns the :class:`matplotlib.figure.Figure` it drew and
 shows nothing; save it with ``fig.savefig(path)``. The functions only read
 results (:class:`insgnss.ekf.FilterResult`, :class:`insgnss.strapdown.NavSeries`)
-and the error series of :mod:`insgnss.report`.
+and the error series of :mod:`insgnss.analysis.report`.
 
 - :func:`plot_trajectory`: the north/east track in metres from the start,
   GNSS outages drawn over it;
@@ -21,20 +21,39 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import earth
-from .report import NavigationErrors, _as_nav, _reference, navigation_errors, sigma_ned
-from .strapdown import NavSeries
+from .. import earth
+from ..strapdown import NavSeries
+from .report import (
+    NavigationErrors,
+    as_nav_series,
+    navigation_errors,
+    reference_series,
+    sigma_ned,
+)
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
 
-__all__ = ["plot_trajectory", "plot_errors", "plot_innovations", "local_ned", "save_figures"]
+__all__ = [
+    "local_ned",
+    "plot_trajectory",
+    "plot_errors",
+    "plot_innovations",
+    "save_figures",
+]
+
 
 _AXES = ("north", "east", "down")
+
+
 #: measurement kinds whose vectors are ECEF 3-vectors (shown rotated into NED)
 _E_FRAME_KINDS = frozenset({"gnss_pos", "gnss_vel", "known_point", "zupt"})
+
+
 _UNITS = {"gnss_pos": "m", "gnss_vel": "m/s", "known_point": "m", "zupt": "m/s",
           "zaru": "rad/s", "heading": "rad", "nhc": "m/s"}
+
+
 _COMPONENTS = {"zaru": ["x", "y", "z"], "heading": ["yaw"], "nhc": ["lateral", "vertical"]}
 
 
@@ -76,7 +95,7 @@ def plot_trajectory(
     result : FilterResult or NavSeries
         The solution to draw.
     truth : NavSeries, callable or Scenario, optional
-        A reference track drawn underneath (see :func:`insgnss.report.navigation_errors`).
+        A reference track drawn underneath (see :func:`insgnss.analysis.report.navigation_errors`).
     outages : sequence of (start, end), optional
         GNSS outage windows [s]; default ``result.outages``. The solution is drawn
         thick and red inside them, with the end of each outage marked.
@@ -86,14 +105,14 @@ def plot_trajectory(
     matplotlib.figure.Figure
         One axes, equal aspect.
     """
-    nav = _as_nav(result, "result")
+    nav = as_nav_series(result, "result")
     windows = _outages(result, outages)
     r0 = nav.r_e[0]
     d = local_ned(nav.r_e, r0)
     fig = _figure(figsize=(7.0, 6.0), layout="constrained")
     ax = fig.add_subplot()
     if truth is not None:
-        ref = _reference(truth, nav.t)
+        ref = reference_series(truth, nav.t)
         dt = local_ned(ref.r_e, r0)
         ax.plot(dt[:, 1], dt[:, 0], color="0.6", lw=3.0, label="truth", zorder=1)
     ax.plot(d[:, 1], d[:, 0], color="C0", lw=1.2, label="solution", zorder=2)
@@ -157,12 +176,12 @@ def plot_errors(
     """NED position, velocity and attitude errors with +-3 sigma envelopes.
 
     A 3 x 3 grid: rows position [m], velocity [m/s], attitude [deg] (the
-    psi-angle in NED, :mod:`insgnss.report`); columns north, east, down. The
+    psi-angle in NED, :mod:`insgnss.analysis.report`); columns north, east, down. The
     y-limits cover the 99.5th percentile of the errors and of the envelope, so
     a start-up transient may run off the axes.
 
     The envelopes are the filter's posterior sigmas at ``result.t_epoch``
-    rotated into NED (:func:`insgnss.report.sigma_ned`). They are exact when the
+    rotated into NED (:func:`insgnss.analysis.report.sigma_ned`). They are exact when the
     result holds the full covariance (``run(..., store_smoother=True)``);
     otherwise only the e-frame sigmas are known and the rotation
     ``sqrt(diag(C_ne^T diag(sigma_e^2) C_ne))`` neglects their correlations,
@@ -173,7 +192,7 @@ def plot_errors(
     ----------
     result : FilterResult
     truth : NavSeries, callable or Scenario
-        The reference (see :func:`insgnss.report.navigation_errors`).
+        The reference (see :func:`insgnss.analysis.report.navigation_errors`).
     outages : sequence of (start, end), optional
         Windows shaded in every panel; default ``result.outages``.
     errors : NavigationErrors, optional

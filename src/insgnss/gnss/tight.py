@@ -23,7 +23,7 @@ Clock model (Brown & Hwang 2012, sec. 9.3), with white frequency noise of PSD
     Qd  = [[Sf T + Sg T^3 / 3, Sg T^2 / 2], [Sg T^2 / 2, Sg T]]
     Sf = c^2 h0 / 2,   Sg = 2 pi^2 c^2 h_-2          (Allan-variance coefficients)
 
-Measurements (satellite side frozen per epoch, :func:`insgnss.gnss.signal_geometry`)::
+Measurements (satellite side frozen per epoch, :func:`insgnss.gnss.satellites.signal_geometry`)::
 
     r_ant = r_e + C_pe l_p,   v_ant = v_e + C_pe (omega_ip_p x l_p) - Omega_ie C_pe l_p
     rho   = |r_sat - r_ant| + b - c dt_sv                                 (pseudorange)
@@ -59,31 +59,26 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, ClassVar, Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import earth
-from ._validate import as_array, increasing_times, positive
-from .ekf import AuxModel, ErrorStateEKF, FilterConfig, InitialSigmas, initial_covariance
-from .errors import GRAV18, NAV15, StateLayout
-from .gnss import (
+from .. import earth
+from .._validate import as_array, positive
+from ..ekf import AuxModel, ErrorStateEKF, FilterConfig, InitialSigmas, initial_covariance
+from ..errors import GRAV18, NAV15, StateLayout
+from ..imu import ImuSpec
+from ..measurements import Linearised, Measurement
+from ..strapdown import NavState
+from .observables import GnssObservables, usable_columns
+from .satellites import (
     C_LIGHT,
     OMEGA_E_DOT_GPS,
     EphemerisLike,
-    EphemerisTable,
-    Geometry,
-    satellite_states,
+    as_ephemeris_table,
     signal_geometry,
 )
-from .imu import ImuSpec
-from .measurements import GnssPosition, GnssVelocity, Linearised, Measurement
-from .strapdown import NavState
-
-if TYPE_CHECKING:  # the simulator is imported lazily, where it is used
-    from .scenarios import Scenario
-    from .simulate import Trajectory
 
 __all__ = [
     "CLOCK_BLOCK",
@@ -95,37 +90,35 @@ __all__ = [
     "OCXO",
     "Pseudorange",
     "RangeRate",
-    "GnssObservables",
-    "SimulatedObservables",
-    "VisibilityWindow",
-    "simulate_observables",
-    "sigma_from_elevation",
-    "sigma_from_cn0",
     "TightMeasurements",
     "build_measurements",
-    "PointSolutions",
-    "single_point",
-    "point_measurements",
     "ClockInit",
     "initial_clock",
     "clock_covariance",
     "tight_filter",
 ]
 
+
 CLOCK_BLOCK = "clk"  #: name of the receiver-clock block of the error state
+
+
 #: 15 navigation states plus the clock bias and drift.
 TIGHT17 = NAV15.extended(CLOCK_BLOCK, 2)
+
+
 #: 18 states (with the gravity-model error) plus the clock.
 TIGHT20 = GRAV18.extended(CLOCK_BLOCK, 2)
+
+
 #: Gate probabilities of the tightly coupled kinds, for ``FilterConfig(gates=...)``
 #: (the filter's defaults do not know these kinds and would not gate them).
 TIGHT_GATES: Mapping[str, float] = {"pseudorange": 0.9999, "range_rate": 0.9999}
 
+
 _W_IE = float(earth.OMEGA_IE)  # Earth rate of the strapdown (antenna velocity) [rad/s]
+
+
 _GYRO_BLOCKS = ("dw_p", "dw0_p")
-
-
-# --- the receiver clock ------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -218,12 +211,11 @@ class ClockModel:
 #: Low-quality TCXO, h0 = 2e-19 s, h_-2 = 2e-20 1/s (Brown & Hwang 2012, sec. 9.3):
 #: Sf = 0.0090 m^2/s, Sg = 0.0355 m^2/s^3.
 TCXO = ClockModel.from_allan(2e-19, 2e-20, name="TCXO")
+
+
 #: Oven-controlled crystal, h0 = 2e-25 s, h_-2 = 6e-25 1/s (same table):
 #: Sf = 9.0e-9 m^2/s, Sg = 1.06e-6 m^2/s^3.
 OCXO = ClockModel.from_allan(2e-25, 6e-25, name="OCXO")
-
-
-# --- measurements -------------------------------------------------------------------
 
 
 def _clock_nominal(aux: Mapping[str, NDArray] | None, block: str, kind: str) -> NDArray:
@@ -279,7 +271,7 @@ class Pseudorange(Measurement):
     is frozen, so :meth:`predict` is a pure function of the navigation state and
     the nominal clock; the change of the light time with the receiver position
     is neglected (relative effect < 1.3e-5, as in
-    :func:`insgnss.gnss.pseudorange_model`).
+    :func:`insgnss.gnss.satellites.pseudorange_model`).
 
     Parameters
     ----------
@@ -408,7 +400,7 @@ class RangeRate(Measurement):
     """One satellite's pseudorange rate (from the Doppler, ``-L1_WAVELENGTH * doppler_hz``).
 
     ``h = (1 + s/c) u.(v_sat_e - v_ant) / k + d - s`` (the model of
-    :func:`insgnss.gnss.range_rate_model`), with ``v_ant = v_e + C_pe (omega_ip_p x
+    :func:`insgnss.gnss.satellites.range_rate_model`), with ``v_ant = v_e + C_pe (omega_ip_p x
     l_p) - Omega_ie C_pe l_p``, ``k = 1 + u.(v_sat_e + Omega_ie x r_sat_e) / c``,
     ``s = c dt_sv_dot`` and ``d`` the nominal clock drift (``aux[block][1]``).
 
@@ -566,346 +558,6 @@ class RangeRate(Measurement):
                           np.array([[self.sigma_mps * self.sigma_mps]]))
 
 
-# --- observables ---------------------------------------------------------------------
-
-
-def _obs_matrix(value: ArrayLike, name: str, shape: tuple[int, int]) -> NDArray[np.float64]:
-    arr = as_array(value, name, shape, finite=False)
-    if np.any(np.isinf(arr)):
-        bad = np.argwhere(np.isinf(arr))[0]
-        raise ValueError(
-            f"Expected `{name}` to be finite or NaN (missing), got inf at (epoch, satellite) "
-            f"index {tuple(int(i) for i in bad)}"
-        )
-    return arr
-
-
-@dataclass(frozen=True)
-class GnssObservables:
-    """Pseudoranges and range rates per epoch and satellite; NaN where not observed.
-
-    Attributes
-    ----------
-    t : ndarray, shape (n,)
-        Epoch times on the filter's time axis [s], strictly increasing.
-    tow : ndarray, shape (n,)
-        GPS time of reception of each epoch, seconds of week [s].
-    prn : ndarray of int, shape (m,)
-        Satellite of each column (unique).
-    pseudorange_m : ndarray, shape (n, m)
-        Pseudoranges [m].
-    range_rate_mps : ndarray, shape (n, m)
-        Pseudorange rates [m/s] (``-L1_WAVELENGTH * doppler_hz``).
-    sigma_pr_m, sigma_rr_mps : ndarray, shape (n, m)
-        Standard deviations of each observation (positive where observed).
-    cn0_dbhz : ndarray, shape (n, m)
-        Carrier-to-noise density [dB-Hz] (NaN if unknown).
-    """
-
-    t: NDArray[np.float64]
-    tow: NDArray[np.float64]
-    prn: NDArray[np.int64]
-    pseudorange_m: NDArray[np.float64]
-    range_rate_mps: NDArray[np.float64]
-    sigma_pr_m: NDArray[np.float64]
-    sigma_rr_mps: NDArray[np.float64]
-    cn0_dbhz: NDArray[np.float64]
-
-    def __post_init__(self) -> None:
-        t = increasing_times(as_array(self.t, "t", (None,)), "t")
-        n = len(t)
-        tow = as_array(self.tow, "tow", (n,))
-        prn = np.asarray(self.prn)
-        if prn.ndim != 1 or prn.dtype.kind not in "iu":
-            raise ValueError(f"Expected `prn` to be integers of shape (m,), got {prn!r}")
-        if len(np.unique(prn)) != len(prn):
-            raise ValueError(f"Expected unique PRNs in `prn`, got {prn.tolist()}")
-        m = len(prn)
-        pr = _obs_matrix(self.pseudorange_m, "pseudorange_m", (n, m))
-        rr = _obs_matrix(self.range_rate_mps, "range_rate_mps", (n, m))
-        spr = as_array(self.sigma_pr_m, "sigma_pr_m", (n, m), finite=False)
-        srr = as_array(self.sigma_rr_mps, "sigma_rr_mps", (n, m), finite=False)
-        for name, obs, sig in (("sigma_pr_m", pr, spr), ("sigma_rr_mps", rr, srr)):
-            used = np.isfinite(obs)
-            if not np.all(np.isfinite(sig[used]) & (sig[used] > 0.0)):
-                raise ValueError(f"Expected `{name}` > 0 and finite wherever the observation "
-                                 "is given (zero or negative standard deviation?)")
-        cn0 = as_array(self.cn0_dbhz, "cn0_dbhz", (n, m), finite=False)
-        for name, value in (("t", t), ("tow", tow), ("prn", prn.astype(np.int64)),
-                            ("pseudorange_m", pr), ("range_rate_mps", rr), ("sigma_pr_m", spr),
-                            ("sigma_rr_mps", srr), ("cn0_dbhz", cn0)):
-            object.__setattr__(self, name, value)
-
-    def __len__(self) -> int:
-        return len(self.t)
-
-    @property
-    def n_visible(self) -> NDArray[np.int64]:
-        """Pseudoranges per epoch, shape (n,)."""
-        return np.isfinite(self.pseudorange_m).sum(axis=1)
-
-
-@dataclass(frozen=True)
-class SimulatedObservables:
-    """Simulated observables with the truth that made them.
-
-    Attributes
-    ----------
-    obs : GnssObservables
-    clock_bias_m, clock_drift_mps : ndarray, shape (n,)
-        True receiver clock bias [m] and drift [m/s].
-    slow_error_m, slow_error_rate_mps : ndarray, shape (n, m)
-        The slowly varying per-satellite error in each pseudorange [m] and rate [m/s].
-    r_ant_e, v_ant_e : ndarray, shape (n, 3)
-        True antenna position [m] and velocity [m/s].
-    elevation : ndarray, shape (n, m)
-        Elevation of each satellite [rad].
-    ephemerides : EphemerisTable
-    lever_arm_p : ndarray, shape (3,)
-    """
-
-    obs: GnssObservables
-    clock_bias_m: NDArray[np.float64]
-    clock_drift_mps: NDArray[np.float64]
-    slow_error_m: NDArray[np.float64]
-    slow_error_rate_mps: NDArray[np.float64]
-    r_ant_e: NDArray[np.float64]
-    v_ant_e: NDArray[np.float64]
-    elevation: NDArray[np.float64]
-    ephemerides: EphemerisTable
-    lever_arm_p: NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class VisibilityWindow:
-    """A time window in which only some satellites are tracked (urban canyon, trees).
-
-    Attributes
-    ----------
-    t0_s, t1_s : float
-        Closed window on the filter's time axis [s].
-    keep : int or sequence of int
-        An int ``n``: the ``n`` highest satellites are kept at each epoch;
-        a sequence: the PRNs kept (those visible).
-    """
-
-    t0_s: float
-    t1_s: float
-    keep: int | tuple[int, ...]
-
-    def __post_init__(self) -> None:
-        t0 = float(as_array(self.t0_s, "t0_s", ()))
-        t1 = float(as_array(self.t1_s, "t1_s", ()))
-        if not t1 > t0:
-            raise ValueError(f"Expected t1_s > t0_s, got ({t0!r}, {t1!r})")
-        keep = self.keep
-        if isinstance(keep, (int, np.integer)):
-            if keep < 0:
-                raise ValueError(f"Expected `keep` >= 0 satellites, got {keep!r}")
-            keep = int(keep)
-        else:
-            keep = tuple(int(p) for p in keep)
-        object.__setattr__(self, "t0_s", t0)
-        object.__setattr__(self, "t1_s", t1)
-        object.__setattr__(self, "keep", keep)
-
-
-def sigma_from_elevation(sigma_zenith: ArrayLike, elevation_rad: ArrayLike,
-                         min_elevation_rad: float = np.radians(5.0)) -> NDArray[np.float64]:
-    """``sigma_zenith / sin(elevation)``, elevation clipped below at ``min_elevation_rad``."""
-    el = np.maximum(np.asarray(elevation_rad, dtype=float), float(min_elevation_rad))
-    return np.asarray(sigma_zenith, dtype=float) / np.sin(el)
-
-
-def sigma_from_cn0(sigma_ref: ArrayLike, cn0_dbhz: ArrayLike,
-                   cn0_ref_dbhz: float = 45.0) -> NDArray[np.float64]:
-    """``sigma_ref * 10^((cn0_ref - cn0) / 20)``: the code/Doppler tracking noise grows
-    as ``1 / sqrt(C/N0)`` (the variance as ``1 / (C/N0)``, e.g. Groves 2013, sec. 9.3.3)."""
-    return np.asarray(sigma_ref, dtype=float) * 10.0 ** (
-        (float(cn0_ref_dbhz) - np.asarray(cn0_dbhz, dtype=float)) / 20.0
-    )
-
-
-def _apply_windows(t: NDArray, prn: NDArray, el: NDArray, visible: NDArray,
-                   windows: Sequence[VisibilityWindow]) -> NDArray:
-    vis = visible.copy()
-    for w in windows:
-        if not isinstance(w, VisibilityWindow):
-            raise TypeError(f"Expected VisibilityWindow objects, got {type(w).__name__}")
-        rows = np.flatnonzero((t >= w.t0_s) & (t <= w.t1_s))
-        if isinstance(w.keep, int):
-            for k in rows:
-                cand = np.flatnonzero(vis[k])
-                drop = cand[np.argsort(-el[k, cand])][w.keep:]
-                vis[k, drop] = False
-        else:
-            keep = np.isin(prn, w.keep)
-            vis[rows] &= keep
-    return vis
-
-
-def simulate_observables(
-    trajectory: Trajectory,
-    t: ArrayLike,
-    ephemerides: EphemerisLike,
-    *,
-    tow0: float,
-    prns: ArrayLike | None = None,
-    lever_arm_p: ArrayLike = (0.0, 0.0, 0.0),
-    clock: ClockModel = TCXO,
-    clock_bias0_m: float = 1.0e4,
-    clock_drift0_mps: float = 50.0,
-    sigma_pr_m: float = 1.0,
-    sigma_rr_mps: float = 0.05,
-    weighting: Literal["elevation", "cn0"] = "elevation",
-    cn0_zenith_dbhz: float = 48.0,
-    cn0_horizon_dbhz: float = 33.0,
-    elevation_mask_deg: float = 10.0,
-    slow_error_m: float = 0.0,
-    slow_error_periods_s: tuple[float, float] = (300.0, 1800.0),
-    windows: Sequence[VisibilityWindow] = (),
-    rng: np.random.Generator | int | None = None,
-) -> SimulatedObservables:
-    """Pseudoranges and range rates of a trajectory's antenna, epoch by epoch.
-
-    Per epoch ``k`` (GPS time ``tow0 + t[k]``) and satellite::
-
-        rho    = |r_sat - r_ant| + b_k - c dt_sv + m(el) a(t) + e_rho
-        rhodot = rhodot_geom(r_ant, v_ant) + d_k - c dt_sv_dot (1 - g/c)
-                 + m(el) a'(t) + e_rhodot
-
-    with the geometry of :func:`insgnss.gnss.signal_geometry` at the true
-    antenna position (light time, Sagnac) and
-    :func:`insgnss.gnss.range_rate_model`.
-
-    - Receiver clock ``[b, d]``: the two-state model of ``clock``, started at
-      ``[clock_bias0_m, clock_drift0_mps]`` and propagated exactly
-      (``x_{k+1} = Phi x_k + w_k``, ``w_k ~ N(0, Qd(dt))``).
-    - White noise ``e``: standard deviation ``sigma / sin(el)``
-      (``weighting="elevation"``) or from the C/N0,
-      ``sigma * 10^((cn0_zenith - cn0) / 20)`` with ``cn0`` going linearly in
-      ``sin(el)`` from ``cn0_horizon_dbhz`` to ``cn0_zenith_dbhz``
-      (``weighting="cn0"``); the sigmas go into the observables, so the filter
-      weights as the simulator drew.
-    - Slowly varying per-satellite error (atmosphere-like, not modelled by the
-      filter): ``a(t)`` a sum of three sinusoids with random phases and periods
-      in ``slow_error_periods_s``, of RMS ``slow_error_m`` at the zenith,
-      mapped by ``m(el) = 1 / sin(el)``; its rate ``m a'`` goes into the range
-      rate (the slow change of ``m`` itself is left out, < 1 mm/s).
-    - Satellites below ``elevation_mask_deg`` and those removed by ``windows``
-      are NaN.
-
-    Parameters
-    ----------
-    trajectory : insgnss.simulate.Trajectory
-    t : array_like, shape (n,)
-        Epoch times [s], inside the trajectory's span, strictly increasing.
-    ephemerides : Ephemeris sequence or EphemerisTable
-        E.g. :func:`insgnss.gnss.nominal_constellation`.
-    tow0 : float
-        GPS seconds of week at ``t = 0``.
-    prns : array_like of int, optional
-        Satellites to simulate (default every PRN of ``ephemerides``).
-    lever_arm_p : array_like, shape (3,)
-        IMU-to-antenna vector, body axes [m].
-    clock : ClockModel
-    clock_bias0_m, clock_drift0_mps : float
-        Clock bias [m] and drift [m/s] at the first epoch.
-    sigma_pr_m, sigma_rr_mps : float
-        Zenith standard deviations of the white noise [m], [m/s].
-    weighting : {"elevation", "cn0"}
-    cn0_zenith_dbhz, cn0_horizon_dbhz : float
-        C/N0 at the zenith and the horizon [dB-Hz].
-    elevation_mask_deg : float
-        [deg].
-    slow_error_m : float
-        Zenith RMS of the slowly varying error [m] (0: none).
-    slow_error_periods_s : (float, float)
-        Range of its periods [s].
-    windows : sequence of VisibilityWindow
-    rng : numpy.random.Generator, int or None
-
-    Returns
-    -------
-    SimulatedObservables
-    """
-    from .gnss import pseudorange_model, range_rate_model
-    from .simulate import antenna_kinematics
-
-    t = increasing_times(as_array(t, "t", (None,)), "t")
-    n = len(t)
-    table = ephemerides if isinstance(ephemerides, EphemerisTable) else \
-        EphemerisTable.from_records(ephemerides)
-    prn = np.unique(table.prn) if prns is None else np.asarray(prns, dtype=np.int64)
-    if not isinstance(clock, ClockModel):
-        raise TypeError(f"Expected `clock` to be a ClockModel, got {type(clock).__name__}")
-    positive(sigma_pr_m, "sigma_pr_m")
-    positive(sigma_rr_mps, "sigma_rr_mps")
-    positive(slow_error_m, "slow_error_m", allow_zero=True)
-    if weighting not in ("elevation", "cn0"):
-        raise ValueError(f"Expected `weighting` 'elevation' or 'cn0', got {weighting!r}")
-    p_lo, p_hi = (float(p) for p in slow_error_periods_s)
-    if not 0.0 < p_lo <= p_hi:
-        raise ValueError(f"Expected 0 < periods, got {slow_error_periods_s!r}")
-    rng = np.random.default_rng(rng)
-    lever = as_array(lever_arm_p, "lever_arm_p", (3,))
-    tow = float(tow0) + t
-
-    r_ant, v_ant = antenna_kinematics(trajectory, t, lever)
-    geo = signal_geometry(r_ant, tow, table, prn, elevation_mask_deg=elevation_mask_deg)
-    m = len(prn)
-
-    # receiver clock, exact discretisation of the two-state model
-    clk = np.empty((n, 2))
-    clk[0] = [clock_bias0_m, clock_drift0_mps]
-    z = rng.standard_normal((n, 2))
-    dts = np.diff(t)
-    for k in range(1, n):
-        Phi, Qd = clock.discretize(dts[k - 1])
-        clk[k] = Phi @ clk[k - 1] + np.linalg.cholesky(Qd) @ z[k]
-
-    el = geo.elevation
-    sin_el = np.sin(np.maximum(el, np.radians(1.0)))
-    cn0 = cn0_horizon_dbhz + (cn0_zenith_dbhz - cn0_horizon_dbhz) * np.clip(sin_el, 0.0, 1.0)
-    if weighting == "elevation":
-        s_pr = sigma_from_elevation(sigma_pr_m, el)
-        s_rr = sigma_from_elevation(sigma_rr_mps, el)
-    else:
-        s_pr = sigma_from_cn0(sigma_pr_m, cn0, cn0_zenith_dbhz)
-        s_rr = sigma_from_cn0(sigma_rr_mps, cn0, cn0_zenith_dbhz)
-
-    # slowly varying error: three random sinusoids per satellite
-    periods = rng.uniform(p_lo, p_hi, (m, 3))
-    phases = rng.uniform(0.0, 2.0 * np.pi, (m, 3))
-    amp = slow_error_m / np.sqrt(1.5)
-    arg = 2.0 * np.pi * t[:, None, None] / periods + phases  # (n, m, 3)
-    a = amp * np.sin(arg).sum(axis=-1)
-    a_dot = amp * (2.0 * np.pi / periods * np.cos(arg)).sum(axis=-1)
-    mapping = 1.0 / np.sin(np.maximum(el, np.radians(5.0)))
-    slow = mapping * a
-    slow_rate = mapping * a_dot
-
-    pr = pseudorange_model(r_ant, clk[:, 0], geo) + slow + s_pr * rng.standard_normal((n, m))
-    rr = (range_rate_model(r_ant, v_ant, clk[:, 1], geo) + slow_rate
-          + s_rr * rng.standard_normal((n, m)))
-    vis = _apply_windows(t, prn, el, geo.visible, windows)
-    pr = np.where(vis, pr, np.nan)
-    rr = np.where(vis, rr, np.nan)
-    obs = GnssObservables(
-        t=t, tow=tow, prn=prn, pseudorange_m=pr, range_rate_mps=rr,
-        sigma_pr_m=np.where(vis, s_pr, np.nan), sigma_rr_mps=np.where(vis, s_rr, np.nan),
-        cn0_dbhz=np.where(vis, cn0, np.nan),
-    )
-    return SimulatedObservables(
-        obs=obs, clock_bias_m=clk[:, 0], clock_drift_mps=clk[:, 1], slow_error_m=slow,
-        slow_error_rate_mps=slow_rate, r_ant_e=r_ant, v_ant_e=v_ant, elevation=el,
-        ephemerides=table, lever_arm_p=lever,
-    )
-
-
-# --- measurements from observables ---------------------------------------------------
-
-
 @dataclass(frozen=True)
 class TightMeasurements:
     """Measurements made from observables, per epoch, with what was left out.
@@ -939,31 +591,6 @@ class TightMeasurements:
         return sum(len(ep) for ep in self.by_epoch)
 
 
-def _table(ephemerides: EphemerisLike) -> EphemerisTable:
-    if isinstance(ephemerides, EphemerisTable):
-        return ephemerides
-    return EphemerisTable.from_records(ephemerides)
-
-
-def _usable_columns(obs: GnssObservables, table: EphemerisTable,
-                    on_missing: str) -> tuple[NDArray[np.bool_], int, tuple[int, ...]]:
-    """Columns with an ephemeris; count / refuse observations of those without."""
-    if on_missing not in ("raise", "skip"):
-        raise ValueError(f"Expected `on_missing_ephemeris` 'raise' or 'skip', got {on_missing!r}")
-    have = np.isin(obs.prn, table.prn)
-    observed = np.isfinite(obs.pseudorange_m) | np.isfinite(obs.range_rate_mps)
-    lacking = ~have & observed.any(axis=0)
-    prns = tuple(int(p) for p in obs.prn[lacking])
-    n_obs = int(np.isfinite(obs.pseudorange_m[:, lacking]).sum()
-                + np.isfinite(obs.range_rate_mps[:, lacking]).sum())
-    if prns and on_missing == "raise":
-        raise ValueError(
-            f"Observations of PRN(s) {list(prns)} ({n_obs} in all) have no ephemeris; pass "
-            "on_missing_ephemeris='skip' to leave them out (they are counted)"
-        )
-    return have, n_obs, prns
-
-
 def build_measurements(
     obs: GnssObservables,
     ephemerides: EphemerisLike,
@@ -979,7 +606,7 @@ def build_measurements(
 
     The satellite geometry (position and velocity at transmission, Sagnac
     rotation, clock) is computed once per epoch with
-    :func:`insgnss.gnss.signal_geometry` for an approximate receiver position:
+    :func:`insgnss.gnss.satellites.signal_geometry` for an approximate receiver position:
     an error ``e`` of it changes the light time by ``e / c`` and the modelled
     range by at most ``e * 1.3e-5`` (1.3 cm per km), so any position within a
     few hundred metres (a single-point solution, the INS prediction, a
@@ -1015,8 +642,8 @@ def build_measurements(
     if r_approx.shape not in ((3,), (n, 3)):
         raise ValueError(f"Expected `r_approx_e` of shape (3,) or ({n}, 3), got {r_approx.shape}")
     lever = as_array(lever_arm_p, "lever_arm_p", (3,))
-    table = _table(ephemerides)
-    have, n_no_eph, lacking = _usable_columns(obs, table, on_missing_ephemeris)
+    table = as_ephemeris_table(ephemerides)
+    have, n_no_eph, lacking = usable_columns(obs, table, on_missing_ephemeris)
     pr = obs.pseudorange_m[:, have]
     rr = obs.range_rate_mps[:, have]
     spr = obs.sigma_pr_m[:, have]
@@ -1045,233 +672,6 @@ def build_measurements(
                                              float(sat_drift[k, j]), lever, block))
     return TightMeasurements(t=obs.t, by_epoch=by_epoch, n_missing=n_missing,
                              n_no_ephemeris=n_no_eph, prns_without_ephemeris=lacking)
-
-
-# --- least-squares single-point solution ---------------------------------------------
-
-
-@dataclass(frozen=True)
-class PointSolutions:
-    """Weighted least-squares receiver solutions, one per epoch (NaN where none).
-
-    Attributes
-    ----------
-    t, tow : ndarray, shape (n,)
-    r_e, v_e : ndarray, shape (n, 3)
-        Antenna position [m] and velocity [m/s], ECEF.
-    clock_bias_m, clock_drift_mps : ndarray, shape (n,)
-    cov_r_e, cov_v_e : ndarray, shape (n, 3, 3)
-        Their covariances ``(G^T W G)^-1`` (position / velocity block) [m^2], [m^2/s^2].
-    sigma_clock_bias_m, sigma_clock_drift_mps : ndarray, shape (n,)
-    n_pr, n_rr : ndarray of int, shape (n,)
-        Pseudoranges / range rates used.
-    valid_r, valid_v : ndarray of bool, shape (n,)
-        A position (velocity) solution exists: at least ``min_sats`` observations.
-    pdop : ndarray, shape (n,)
-        Position dilution of precision (unweighted).
-    residual_rms_m : ndarray, shape (n,)
-        RMS pseudorange residual [m].
-    """
-
-    t: NDArray[np.float64]
-    tow: NDArray[np.float64]
-    r_e: NDArray[np.float64]
-    v_e: NDArray[np.float64]
-    clock_bias_m: NDArray[np.float64]
-    clock_drift_mps: NDArray[np.float64]
-    cov_r_e: NDArray[np.float64]
-    cov_v_e: NDArray[np.float64]
-    sigma_clock_bias_m: NDArray[np.float64]
-    sigma_clock_drift_mps: NDArray[np.float64]
-    n_pr: NDArray[np.int64]
-    n_rr: NDArray[np.int64]
-    valid_r: NDArray[np.bool_]
-    valid_v: NDArray[np.bool_]
-    pdop: NDArray[np.float64]
-    residual_rms_m: NDArray[np.float64]
-
-
-def _batched_wls(G: NDArray, w: NDArray, y: NDArray, valid: NDArray
-                 ) -> tuple[NDArray, NDArray]:
-    """Solve ``min sum w (y - G x)^2`` per epoch; returns x (n, p) and (G^T W G)^-1."""
-    p = G.shape[-1]
-    N = np.einsum("nmi,nm,nmj->nij", G, w, G)
-    N[~valid] = np.eye(p)
-    rhs = np.einsum("nmi,nm,nm->ni", G, w, y)
-    cov = np.linalg.inv(N)
-    x = np.einsum("nij,nj->ni", cov, rhs)
-    return x, cov
-
-
-def single_point(
-    obs: GnssObservables,
-    ephemerides: EphemerisLike,
-    *,
-    r0_e: ArrayLike | None = None,
-    min_sats: int = 4,
-    max_iter: int = 10,
-    tol_m: float = 1e-4,
-    on_missing_ephemeris: Literal["raise", "skip"] = "raise",
-    apply_tgd: bool = True,
-) -> PointSolutions:
-    """Weighted least-squares position, velocity and clock of the antenna at each epoch.
-
-    Position and clock bias by Gauss-Newton on ``rho = |r_sat - r| + b - c dt_sv``
-    (weights ``1 / sigma_pr^2``), first with the satellites at ``tow - 75 ms``
-    from a start under the satellites' centroid (or ``r0_e``), then again with
-    the light-time and Sagnac geometry of :func:`insgnss.gnss.signal_geometry`
-    at that solution. Velocity and drift by linear weighted least squares on
-    the range rates of :class:`RangeRate`'s model at the solution. Epochs with
-    fewer than ``min_sats`` observations get no solution (NaN, ``valid_*``
-    False); they are not extrapolated.
-
-    Parameters
-    ----------
-    obs : GnssObservables
-    ephemerides : Ephemeris sequence or EphemerisTable
-    r0_e : array_like, shape (3,) or (n, 3), optional
-        Starting position [m].
-    min_sats : int
-        At least 4 (three position coordinates and the clock).
-    max_iter, tol_m
-        Gauss-Newton iterations per stage and convergence threshold [m].
-    on_missing_ephemeris : {"raise", "skip"}
-        See :func:`build_measurements`.
-    apply_tgd : bool
-
-    Returns
-    -------
-    PointSolutions
-    """
-    if not isinstance(obs, GnssObservables):
-        raise TypeError(f"Expected `obs` to be GnssObservables, got {type(obs).__name__}")
-    if int(min_sats) != min_sats or min_sats < 4:
-        raise ValueError(f"Expected `min_sats` to be an integer >= 4, got {min_sats!r}")
-    n = len(obs)
-    table = _table(ephemerides)
-    have, _, _ = _usable_columns(obs, table, on_missing_ephemeris)
-    prn = obs.prn[have]
-    pr = obs.pseudorange_m[:, have]
-    rr = obs.range_rate_mps[:, have]
-    w_pr = np.where(np.isfinite(pr), 1.0 / np.where(np.isfinite(pr), obs.sigma_pr_m[:, have],
-                                                    1.0) ** 2, 0.0)
-    w_rr = np.where(np.isfinite(rr), 1.0 / np.where(np.isfinite(rr), obs.sigma_rr_mps[:, have],
-                                                    1.0) ** 2, 0.0)
-    pr0 = np.nan_to_num(pr)
-    rr0 = np.nan_to_num(rr)
-    n_pr = (w_pr > 0).sum(axis=1)
-    n_rr = (w_rr > 0).sum(axis=1)
-    valid_r = n_pr >= min_sats
-    valid_v = valid_r & (n_rr >= min_sats)
-
-    m = len(prn)
-    if m:
-        st = satellite_states(table, prn[None, :], obs.tow[:, None] - 0.075,
-                              apply_tgd=apply_tgd)
-        r_sat, sat_clk = st.r_e, C_LIGHT * st.clock_bias_s
-    if r0_e is None:
-        if m:
-            cen = np.einsum("nm,nmi->ni", (w_pr > 0).astype(float), r_sat)
-            norm = np.linalg.norm(cen, axis=1, keepdims=True)
-            r = np.where(norm > 0, cen / np.where(norm > 0, norm, 1.0), [[1.0, 0.0, 0.0]])
-            r = r * earth.A
-        else:
-            r = np.tile([earth.A, 0.0, 0.0], (n, 1))
-    else:
-        r = np.array(np.broadcast_to(as_array(r0_e, "r0_e"), (n, 3)), dtype=float)
-    r_guess = r.copy()
-    b = np.zeros(n)
-
-    def gauss_newton(r: NDArray, b: NDArray, r_sat: NDArray, sat_clk: NDArray):
-        cov = np.tile(np.eye(4), (n, 1, 1))
-        for _ in range(int(max_iter)):
-            d = r_sat - r[:, None, :]
-            rho = np.linalg.norm(d, axis=-1)
-            u = d / rho[..., None]
-            y = np.where(w_pr > 0, pr0 - (rho + b[:, None] - sat_clk), 0.0)
-            G = np.concatenate([-u, np.ones(rho.shape + (1,))], axis=-1)
-            dx, cov = _batched_wls(G, w_pr, y, valid_r)
-            dx[~valid_r] = 0.0
-            r = r + dx[:, :3]
-            b = b + dx[:, 3]
-            if np.all(np.abs(dx) < tol_m):
-                break
-        return r, b, cov, G
-
-    nan3 = np.full((n, 3), np.nan)
-    if m:
-        r, b, cov, G = gauss_newton(r, b, r_sat, sat_clk)
-        ok = valid_r & (np.linalg.norm(r, axis=1) > 6.0e6)
-        r_geo = np.where(ok[:, None], r, r_guess)
-        geo: Geometry = signal_geometry(r_geo, obs.tow, table, prn, elevation_mask_deg=-90.0,
-                                        apply_tgd=apply_tgd)
-        sat_clk = C_LIGHT * geo.clock_bias_s
-        r, b, cov, G = gauss_newton(r_geo, b, geo.r_sat_e, sat_clk)
-        d = geo.r_sat_e - r[:, None, :]
-        rho = np.linalg.norm(d, axis=-1)
-        res = np.where(w_pr > 0, pr0 - (rho + b[:, None] - sat_clk), 0.0)
-        res_rms = np.sqrt((res**2).sum(axis=1) / np.maximum(n_pr, 1))
-        Gu = G * (w_pr > 0)[..., None]
-        N0 = np.einsum("nmi,nmj->nij", Gu, Gu)
-        N0[~valid_r] = np.eye(4)
-        pdop = np.sqrt(np.trace(np.linalg.inv(N0)[:, :3, :3], axis1=1, axis2=2))
-        # velocity and drift: linear in (v, d) at the position solution
-        u = d / rho[..., None]
-        r_s, v_s = geo.r_sat_e, geo.v_sat_e
-        q = v_s.copy()
-        q[..., 0] -= OMEGA_E_DOT_GPS * r_s[..., 1]
-        q[..., 1] += OMEGA_E_DOT_GPS * r_s[..., 0]
-        k = 1.0 + np.sum(u * q, axis=-1) / C_LIGHT
-        s = C_LIGHT * geo.clock_drift_s_per_s
-        f = 1.0 + s / C_LIGHT
-        y_v = np.where(w_rr > 0, rr0 - (f * np.sum(u * v_s, axis=-1) / k - s), 0.0)
-        Gv = np.concatenate([-(f / k)[..., None] * u, np.ones(k.shape + (1,))], axis=-1)
-        xv, cov_v4 = _batched_wls(Gv, w_rr, y_v, valid_v)
-        v, dclk = xv[:, :3], xv[:, 3]
-    else:
-        cov = cov_v4 = np.tile(np.eye(4), (n, 1, 1))
-        v, dclk, pdop, res_rms = nan3, np.full(n, np.nan), np.full(n, np.nan), np.zeros(n)
-    nan = np.nan
-    return PointSolutions(
-        t=obs.t, tow=obs.tow,
-        r_e=np.where(valid_r[:, None], r, nan),
-        v_e=np.where(valid_v[:, None], v, nan),
-        clock_bias_m=np.where(valid_r, b, nan),
-        clock_drift_mps=np.where(valid_v, dclk, nan),
-        cov_r_e=np.where(valid_r[:, None, None], cov[:, :3, :3], nan),
-        cov_v_e=np.where(valid_v[:, None, None], cov_v4[:, :3, :3], nan),
-        sigma_clock_bias_m=np.where(valid_r, np.sqrt(cov[:, 3, 3]), nan),
-        sigma_clock_drift_mps=np.where(valid_v, np.sqrt(cov_v4[:, 3, 3]), nan),
-        n_pr=n_pr, n_rr=n_rr, valid_r=valid_r, valid_v=valid_v,
-        pdop=np.where(valid_r, pdop, nan), residual_rms_m=np.where(valid_r, res_rms, nan),
-    )
-
-
-def point_measurements(
-    sol: PointSolutions,
-    lever_arm_p: ArrayLike = (0.0, 0.0, 0.0),
-    *,
-    velocity: bool = True,
-    start: int = 0,
-) -> list[Measurement]:
-    """Loosely coupled measurements from single-point solutions.
-
-    One :class:`~insgnss.measurements.GnssPosition` (and
-    :class:`~insgnss.measurements.GnssVelocity`) with its least-squares
-    covariance per epoch from ``start`` on that has a solution; epochs with
-    fewer than four satellites give none.
-    """
-    lever = as_array(lever_arm_p, "lever_arm_p", (3,))
-    out: list[Measurement] = []
-    for k in range(int(start), len(sol.t)):
-        if sol.valid_r[k]:
-            out.append(GnssPosition(sol.t[k], sol.r_e[k], sol.cov_r_e[k], lever))
-        if velocity and sol.valid_v[k]:
-            out.append(GnssVelocity(sol.t[k], sol.v_e[k], sol.cov_v_e[k], lever))
-    return out
-
-
-# --- clock initialisation and the filter ----------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -1466,69 +866,3 @@ def tight_filter(
     if not closed:
         kf.x[lay[block]] = [0.0, -init.drift_mps]
     return kf
-
-
-# --- a simulated data set ----------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class TightScenario:
-    """A simulated drive with IMU data and raw GNSS observables.
-
-    Attributes
-    ----------
-    scenario : insgnss.scenarios.Scenario
-        IMU increments, truth, trajectory (its ``measurements`` are the
-        position/velocity fixes of :func:`insgnss.scenarios.car_drive`, not
-        used here).
-    sim : SimulatedObservables
-        Observables of the antenna with their truth.
-    ephemerides : EphemerisTable
-    """
-
-    scenario: Scenario
-    sim: SimulatedObservables
-    ephemerides: EphemerisTable
-
-    @property
-    def obs(self) -> GnssObservables:
-        return self.sim.obs
-
-
-def drive_scenario(
-    duration_s: float = 180.0,
-    imu: ImuSpec | None = None,
-    *,
-    imu_rate_hz: float = 50.0,
-    gnss_rate_hz: float = 1.0,
-    lever_arm_p: ArrayLike = (0.3, -0.2, -1.2),
-    n_sats: int = 24,
-    week: int = 2300,
-    toe: float = 345600.0,
-    tow0: float = 345600.0 + 1800.0,
-    trajectory: Trajectory | None = None,
-    rng: np.random.Generator | int | None = None,
-    **observables: object,
-) -> TightScenario:
-    """The car drive of :func:`insgnss.scenarios.car_drive` with GNSS observables.
-
-    The constellation is :func:`insgnss.gnss.nominal_constellation` (``n_sats``
-    satellites, ``toe``), the epochs run from the start of the drive at
-    ``gnss_rate_hz`` (the first, at the start, is meant for the clock
-    initialisation); further keywords go to :func:`simulate_observables`
-    (``clock``, ``windows``, ``slow_error_m``, ``sigma_pr_m``, ...).
-    """
-    from .gnss import nominal_constellation
-    from .imu import INDUSTRIAL
-    from .scenarios import car_drive
-
-    imu = INDUSTRIAL if imu is None else imu
-    gen = np.random.default_rng(rng)
-    sc = car_drive(duration_s, imu, imu_rate_hz=imu_rate_hz, lever_arm_p=lever_arm_p, rng=gen,
-                   trajectory=trajectory)
-    table = EphemerisTable.from_records(nominal_constellation(week, toe, n_sats))
-    t0 = float(sc.truth0.t)
-    t_ep = t0 + np.arange(0.0, float(sc.t[-1]) - t0 + 1e-9, 1.0 / gnss_rate_hz)
-    sim = simulate_observables(sc.trajectory, t_ep, table, tow0=tow0, lever_arm_p=lever_arm_p,
-                               rng=gen, **observables)
-    return TightScenario(sc, sim, table)

@@ -1,0 +1,7 @@
+"""Analysis: scoring and plotting of results. Nothing in the core imports it.
+
+- :mod:`~insgnss.analysis.report` - errors against a reference, outage drift, bias estimates;
+- :mod:`~insgnss.analysis.outages` - GNSS outages simulated in real data, scored
+  against the receiver's fixes;
+- :mod:`~insgnss.analysis.plots` - matplotlib figures (imported lazily).
+"""

@@ -1,0 +1,557 @@
+"""IMU logs: this library's CSV format and the shipped drive's logger format.
+
+IMU CSV format
+--------------
+A comma-separated text file; lines starting with ``#`` are comments (allowed
+before the header only); the first other line is the header, whose column
+names carry their units. Either rates::
+
+    t_s,fx_mps2,fy_mps2,fz_mps2,wx_radps,wy_radps,wz_radps
+
+(``t_s`` time of the sample [s], ``f*`` specific force [m/s^2], ``w*`` angular
+rate [rad/s], sensor axes) or increments::
+
+    t_s,dvx_mps,dvy_mps,dvz_mps,dthx_rad,dthy_rad,dthz_rad
+
+(``dv*`` velocity increment [m/s] and ``dth*`` angle increment [rad], each
+integrated over the interval that *ends* at ``t_s``). Columns may come in any
+order; every other name is refused. Times must increase strictly. Use GPS
+time (:mod:`insgnss.gnss.time`) for ``t_s`` when the file is to be combined
+with GNSS data. :func:`write_imu_csv` writes 17 significant digits, so a round
+trip is exact.
+
+Frames: ``s`` are the raw sensor axes of an IMU; :class:`insgnss.mounting.Mounting`
+turns them into the body axes ``b`` (= the ``p`` frame of the rest of the library).
+"""
+
+from __future__ import annotations
+
+import gzip
+import os
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._validate import as_array, increasing_times, readonly
+from ..gnss.time import SECONDS_PER_WEEK
+from ._text import PathLike, is_float, line_error, read_lines
+
+__all__ = [
+    "ImuHygiene",
+    "ImuLog",
+    "ImuIncrementLog",
+    "read_imu_csv",
+    "write_imu_csv",
+    "read_rtklibexplorer_imu",
+]
+
+
+@dataclass(frozen=True)
+class ImuHygiene:
+    """What an IMU reader found wrong with a log, and what it did about it.
+
+    Timing counts (``n_irregular``, ``n_gaps``, ``dt_*``) refer to the rows as
+    logged, after cut lines and duplicate time stamps were removed but *before*
+    repeated samples were dropped (dropping a repeat merges two intervals into
+    one of about twice the nominal, which is not a gap in the logging).
+
+    Attributes
+    ----------
+    n_rows : int
+        Data rows in the file.
+    n_cut_lines : int
+        First or last lines dropped because they were cut short (a cut line
+        elsewhere raises ``ValueError``).
+    n_duplicate_times : int
+        Rows with the same time stamp as the previous row (dropped; the first
+        is kept).
+    n_repeated : int
+        Rows whose six values all equal the previous row's, with a new time
+        stamp (a stale read of the sensor).
+    n_dropped : int
+        All rows removed: cut lines, duplicate times, and repeated samples when
+        the policy is "drop".
+    n_irregular : int
+        Intervals with ``|dt - dt_median| > dt_tolerance * dt_median`` (gaps
+        included).
+    n_gaps : int
+        Intervals longer than ``gap_factor * dt_median``.
+    dt_median_s, dt_min_s, dt_max_s : float
+        Median, smallest and largest interval [s] (NaN for fewer than 2 rows).
+    dt_tolerance, gap_factor : float
+        The thresholds used.
+    repeated_policy : {"drop", "keep"}
+        What was done with repeated samples.
+    """
+
+    n_rows: int
+    n_cut_lines: int
+    n_duplicate_times: int
+    n_repeated: int
+    n_dropped: int
+    n_irregular: int
+    n_gaps: int
+    dt_median_s: float
+    dt_min_s: float
+    dt_max_s: float
+    dt_tolerance: float
+    gap_factor: float
+    repeated_policy: str
+
+    @property
+    def rate_hz(self) -> float:
+        """Nominal sample rate [Hz], ``1 / dt_median_s``."""
+        return 1.0 / self.dt_median_s
+
+
+@dataclass(frozen=True, eq=False)
+class ImuLog:
+    """IMU samples as rates in the sensor axes.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Sample times [s]; for the readers of GPS-stamped logs, GPS time since
+        1980-01-06 (the time base of :class:`PosSolution`).
+    f_s : ndarray, shape (n, 3)
+        Specific force, sensor axes [m/s^2].
+    omega_s : ndarray, shape (n, 3)
+        Angular rate relative to inertial space, sensor axes [rad/s].
+    hygiene : ImuHygiene
+        Counts of what was wrong with the log and what was dropped.
+    """
+
+    t: NDArray[np.float64]
+    f_s: NDArray[np.float64]
+    omega_s: NDArray[np.float64]
+    hygiene: ImuHygiene
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples kept."""
+        return int(self.t.size)
+
+
+@dataclass(frozen=True, eq=False)
+class ImuIncrementLog:
+    """IMU samples as increments in the sensor axes.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        End time of each increment's interval [s].
+    dv_s : ndarray, shape (n, 3)
+        Velocity increment (integral of specific force), sensor axes [m/s].
+    dtheta_s : ndarray, shape (n, 3)
+        Angle increment (integral of angular rate), sensor axes [rad].
+    hygiene : ImuHygiene
+    """
+
+    t: NDArray[np.float64]
+    dv_s: NDArray[np.float64]
+    dtheta_s: NDArray[np.float64]
+    hygiene: ImuHygiene
+
+
+def _clean_imu(
+    name: str,
+    t: NDArray[np.float64],
+    values: NDArray[np.float64],
+    linenos: NDArray[np.int64],
+    *,
+    n_rows: int,
+    n_cut: int,
+    repeated: str,
+    dt_tolerance: float,
+    gap_factor: float,
+    allow_duplicate_times: bool,
+) -> tuple[NDArray[np.bool_], ImuHygiene]:
+    """Check the times, count the hygiene figures, choose the rows to keep."""
+    d = np.diff(t)
+    if np.any(d < 0):
+        k = int(np.argmax(d < 0)) + 1
+        raise line_error(
+            name, int(linenos[k]),
+            f"time {t[k]:.6f} s goes backwards from {t[k - 1]:.6f} s on line {int(linenos[k - 1])}",
+        )
+    dup = np.r_[False, d == 0]
+    if np.any(dup) and not allow_duplicate_times:
+        k = int(np.argmax(dup))
+        raise line_error(
+            name, int(linenos[k]),
+            f"time {t[k]:.6f} s repeats the time of line {int(linenos[k - 1])}",
+        )
+    keep = ~dup
+    tk, vk = t[keep], values[keep]
+    rep_k = np.r_[False, np.all(vk[1:] == vk[:-1], axis=1)] if tk.size else np.zeros(0, bool)
+    dk = np.diff(tk)
+    if dk.size:
+        med = float(np.median(dk))
+        n_irr = int(np.count_nonzero(np.abs(dk - med) > dt_tolerance * med))
+        n_gap = int(np.count_nonzero(dk > gap_factor * med))
+        dmin, dmax = float(dk.min()), float(dk.max())
+    else:
+        med = dmin = dmax = float("nan")
+        n_irr = n_gap = 0
+    if repeated == "drop":
+        idx = np.flatnonzero(keep)
+        keep[idx[rep_k]] = False
+    n_dup = int(np.count_nonzero(dup))
+    n_rep = int(np.count_nonzero(rep_k))
+    hyg = ImuHygiene(
+        n_rows=n_rows,
+        n_cut_lines=n_cut,
+        n_duplicate_times=n_dup,
+        n_repeated=n_rep,
+        n_dropped=n_cut + n_dup + (n_rep if repeated == "drop" else 0),
+        n_irregular=n_irr,
+        n_gaps=n_gap,
+        dt_median_s=med,
+        dt_min_s=dmin,
+        dt_max_s=dmax,
+        dt_tolerance=dt_tolerance,
+        gap_factor=gap_factor,
+        repeated_policy=repeated,
+    )
+    return keep, hyg
+
+
+def _check_policy(repeated: str, dt_tolerance: float, gap_factor: float) -> tuple[float, float]:
+    if repeated not in ("drop", "keep"):
+        raise ValueError(f"Expected `repeated` to be 'drop' or 'keep', got {repeated!r}")
+    tol = float(as_array(dt_tolerance, "dt_tolerance", ()))
+    gap = float(as_array(gap_factor, "gap_factor", ()))
+    if not tol > 0:
+        raise ValueError(f"Expected `dt_tolerance` to be positive, got {tol!r}")
+    if not gap > 1:
+        raise ValueError(f"Expected `gap_factor` to be greater than 1, got {gap!r}")
+    return tol, gap
+
+
+def _parse_csv_rows(
+    name: str, lines: list[str], first: int, ncol: int, *, cut_ends: bool
+) -> tuple[NDArray[np.float64], NDArray[np.int64], int]:
+    """Parse the comma-separated data lines ``lines[first:]`` into an (m, ncol) array.
+
+    With ``cut_ends`` a malformed first or last data line is dropped and counted;
+    any other malformed line raises ``ValueError`` with its line number.
+    """
+    idx = [i for i in range(first, len(lines)) if lines[i].strip()]
+    bad = [i for i in idx if lines[i].count(",") != ncol - 1]
+    n_cut = 0
+    if cut_ends:
+        for pos in (0, -1):
+            if idx and not _parses(lines[idx[pos]], ncol):
+                end = idx.pop(pos)
+                if end in bad:
+                    bad.remove(end)
+                n_cut += 1
+    if bad:
+        i = bad[0]
+        raise line_error(
+            name, i + 1,
+            f"expected {ncol} comma-separated fields, got {lines[i].count(',') + 1}: "
+            "the line is truncated or malformed",
+        )
+    linenos = np.array([i + 1 for i in idx], dtype=np.int64)
+    if not idx:
+        return np.zeros((0, ncol)), linenos, n_cut
+    try:
+        data = np.loadtxt([lines[i] for i in idx], delimiter=",", dtype=float, ndmin=2)
+    except ValueError:
+        i = next(i for i in idx if not _parses(lines[i], ncol))
+        raise line_error(name, i + 1, f"a field of {lines[i].strip()!r} is not a number") from None
+    if not np.all(np.isfinite(data)):
+        r = int(np.argwhere(~np.isfinite(data))[0, 0])
+        raise line_error(name, int(linenos[r]), "a field is not finite (nan or inf)")
+    return data, linenos, n_cut
+
+
+def _parses(line: str, ncol: int) -> bool:
+    parts = line.split(",")
+    return len(parts) == ncol and all(is_float(p) for p in parts)
+
+
+def _header(name: str, lines: list[str], *, comments: bool) -> tuple[int, list[str]]:
+    """Index of the header line and its stripped column names."""
+    i = 0
+    while i < len(lines) and (
+        not lines[i].strip() or (comments and lines[i].lstrip().startswith("#"))
+    ):
+        i += 1
+    if i == len(lines):
+        raise line_error(name, max(i, 1), "the file has no header line")
+    return i, [c.strip() for c in lines[i].split(",")]
+
+
+_RATE_COLS = ("fx_mps2", "fy_mps2", "fz_mps2", "wx_radps", "wy_radps", "wz_radps")
+
+
+_INC_COLS = ("dvx_mps", "dvy_mps", "dvz_mps", "dthx_rad", "dthy_rad", "dthz_rad")
+
+
+def read_imu_csv(
+    path: PathLike,
+    *,
+    repeated: Literal["keep", "drop"] = "keep",
+    dt_tolerance: float = 0.25,
+    gap_factor: float = 1.5,
+) -> ImuLog | ImuIncrementLog:
+    """Read an IMU file in this library's CSV format (see the module docstring).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file, plain or gzip-compressed.
+    repeated : {"keep", "drop"}
+        Policy for rows repeating all six values of the previous row: "keep"
+        (default: a file in this format is taken as written; they are only
+        counted) or "drop". Dropping is refused for increments, where it would
+        lose part of the integral.
+    dt_tolerance : float
+        An interval is irregular when it differs from the median interval by
+        more than this fraction of it.
+    gap_factor : float
+        An interval longer than this multiple of the median is a gap.
+
+    Returns
+    -------
+    ImuLog or ImuIncrementLog
+        ImuLog for a rate file, ImuIncrementLog for an increment file.
+
+    Raises
+    ------
+    ValueError
+        Naming the file and line: an unknown, missing or repeated column, a
+        truncated line, a value that is not a finite number, a time that does
+        not increase strictly.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "imu.csv"
+    >>> write_imu_csv(p, [0.0, 0.01], f_s=[[0, 0, -9.8]] * 2, omega_s=[[0, 0, 0]] * 2)
+    >>> float(read_imu_csv(p).f_s[1, 2])
+    -9.8
+    """
+    tol, gap = _check_policy(repeated, dt_tolerance, gap_factor)
+    name, lines = read_lines(path)
+    h, cols = _header(name, lines, comments=True)
+    for c in cols:
+        if c not in ("t_s",) + _RATE_COLS + _INC_COLS:
+            raise line_error(
+                name, h + 1,
+                f"unknown column {c!r}; expected t_s with either {', '.join(_RATE_COLS)} "
+                f"or {', '.join(_INC_COLS)}",
+            )
+    if len(set(cols)) != len(cols):
+        raise line_error(name, h + 1, "a column appears twice in the header")
+    if set(cols) == {"t_s", *_RATE_COLS}:
+        want, kind = _RATE_COLS, "rate"
+    elif set(cols) == {"t_s", *_INC_COLS}:
+        want, kind = _INC_COLS, "increment"
+    else:
+        raise line_error(
+            name, h + 1,
+            f"columns {cols} are neither t_s + {', '.join(_RATE_COLS)} "
+            f"nor t_s + {', '.join(_INC_COLS)}",
+        )
+    if kind == "increment" and repeated == "drop":
+        raise ValueError(
+            "Expected `repeated` to be 'keep' for an increment file, got 'drop' "
+            "(dropping an increment would lose part of the integral)"
+        )
+    for i in range(h + 1, len(lines)):
+        if lines[i].lstrip().startswith("#"):
+            raise line_error(name, i + 1, "comment lines are allowed only before the header")
+    data, linenos, _ = _parse_csv_rows(name, lines, h + 1, len(cols), cut_ends=False)
+    t = data[:, cols.index("t_s")]
+    vals = np.column_stack([data[:, cols.index(c)] for c in want]).reshape(-1, 6)
+    keep, hyg = _clean_imu(
+        name, t, vals, linenos, n_rows=len(t), n_cut=0, repeated=repeated,
+        dt_tolerance=tol, gap_factor=gap, allow_duplicate_times=False,
+    )
+    t, vals = t[keep], vals[keep]
+    a, b = readonly(vals[:, :3].copy()), readonly(vals[:, 3:].copy())
+    if kind == "rate":
+        return ImuLog(t=readonly(t.copy()), f_s=a, omega_s=b, hygiene=hyg)
+    return ImuIncrementLog(t=readonly(t.copy()), dv_s=a, dtheta_s=b, hygiene=hyg)
+
+
+def write_imu_csv(
+    path: PathLike,
+    t: ArrayLike,
+    *,
+    f_s: ArrayLike | None = None,
+    omega_s: ArrayLike | None = None,
+    dv_s: ArrayLike | None = None,
+    dtheta_s: ArrayLike | None = None,
+    comments: tuple[str, ...] | list[str] = (),
+) -> None:
+    """Write IMU samples in this library's CSV format (see the module docstring).
+
+    Give either rates (``f_s`` and ``omega_s``) or increments (``dv_s`` and
+    ``dtheta_s``). Values are written with 17 significant digits, so
+    :func:`read_imu_csv` gives back exactly the same floats. A path ending in
+    ``.gz`` is written gzip-compressed.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to write (overwritten).
+    t : array_like, shape (n,)
+        Sample times [s], strictly increasing (GPS time recommended).
+    f_s : array_like, shape (n, 3), optional
+        Specific force, sensor axes [m/s^2].
+    omega_s : array_like, shape (n, 3), optional
+        Angular rate, sensor axes [rad/s].
+    dv_s : array_like, shape (n, 3), optional
+        Velocity increments over the interval ending at ``t`` [m/s].
+    dtheta_s : array_like, shape (n, 3), optional
+        Angle increments over the interval ending at ``t`` [rad].
+    comments : sequence of str
+        Lines written before the header, each prefixed by ``# ``.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "inc.csv"
+    >>> write_imu_csv(p, [0.01], dv_s=[[0, 0, -0.098]], dtheta_s=[[0, 0, 1e-4]])
+    >>> p.read_text().splitlines()[0]
+    't_s,dvx_mps,dvy_mps,dvz_mps,dthx_rad,dthy_rad,dthz_rad'
+    """
+    t = increasing_times(t, "t")
+    rates = f_s is not None or omega_s is not None
+    incs = dv_s is not None or dtheta_s is not None
+    if rates == incs:
+        raise ValueError(
+            "Expected either `f_s` and `omega_s` (rates) or `dv_s` and `dtheta_s` "
+            "(increments), got " + ("both kinds" if rates else "neither")
+        )
+    if rates:
+        if f_s is None or omega_s is None:
+            raise ValueError("Expected both `f_s` and `omega_s`, got only one")
+        cols = _RATE_COLS
+        a = as_array(f_s, "f_s", (t.size, 3))
+        b = as_array(omega_s, "omega_s", (t.size, 3))
+    else:
+        if dv_s is None or dtheta_s is None:
+            raise ValueError("Expected both `dv_s` and `dtheta_s`, got only one")
+        cols = _INC_COLS
+        a = as_array(dv_s, "dv_s", (t.size, 3))
+        b = as_array(dtheta_s, "dtheta_s", (t.size, 3))
+    out = [f"# {c}" for c in comments]
+    out.append(",".join(("t_s",) + cols))
+    table = np.column_stack([t, a, b])
+    out.extend(",".join(repr(float(x)) for x in row) for row in table)
+    text = ("\n".join(out) + "\n").encode("utf-8")
+    if os.fspath(path).endswith(".gz"):
+        text = gzip.compress(text, compresslevel=9, mtime=0)
+    with open(path, "wb") as fh:
+        fh.write(text)
+
+
+_DRIVE_IMU_COLS = (
+    "gps_week",
+    "gps_tow_s",
+    "acc_x_mps2",
+    "acc_y_mps2",
+    "acc_z_mps2",
+    "gyro_x_radps",
+    "gyro_y_radps",
+    "gyro_z_radps",
+)
+
+
+def read_rtklibexplorer_imu(
+    path: PathLike,
+    *,
+    repeated: Literal["drop", "keep"] = "drop",
+    dt_tolerance: float = 0.25,
+    gap_factor: float = 1.5,
+) -> ImuLog:
+    """Read the rtklibexplorer GNSS_IMU drive's IMU CSV (GPS-stamped, SI units).
+
+    The header is ``gps_week,gps_tow_s,acc_x_mps2,acc_y_mps2,acc_z_mps2,
+    gyro_x_radps,gyro_y_radps,gyro_z_radps`` and optionally ``imu_counter_ms``
+    (read and ignored). Values are in the raw sensor axes; rotate them into the
+    body with :meth:`Mounting.apply`.
+
+    Policies:
+
+    - a cut (malformed) *first or last* data line is dropped and counted in
+      ``hygiene.n_cut_lines``; a malformed line elsewhere raises;
+    - a row with the same time stamp as the previous row is dropped (the first
+      is kept) and counted; a time going backwards raises;
+    - repeated samples (all six values equal to the previous row's, new time)
+      look like stale reads of the sensor: in the shipped drive all 1138 of them
+      follow a short (8-9 ms) logging interval, i.e. the logger polled before the
+      sensor had a new sample. ``repeated="drop"`` (default) removes them,
+      so each kept row is a distinct measurement and its value holds until the
+      next kept row; ``"keep"`` leaves them, as upstream does. Both count them.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file, plain or gzip-compressed (the shipped copy:
+        ``insgnss.io.datasets.data_path("drive_0708_imu_gpst.csv.gz")``).
+    repeated : {"drop", "keep"}
+        Policy for repeated samples, see above.
+    dt_tolerance : float
+        An interval is irregular when it differs from the median by more than
+        this fraction of it (default 0.25: the 8-11 ms spacing at 10 ms nominal
+        counts as regular).
+    gap_factor : float
+        An interval longer than this multiple of the median is a gap.
+
+    Returns
+    -------
+    ImuLog
+        ``t`` GPS time [s since 1980-01-06], ``f_s`` [m/s^2], ``omega_s`` [rad/s].
+
+    Raises
+    ------
+    ValueError
+        Naming the file and line: an unknown or missing column, a malformed line
+        inside the file, a value that is not a finite number, a time going
+        backwards.
+
+    Examples
+    --------
+    >>> from insgnss.io.datasets import data_path
+    >>> log = read_rtklibexplorer_imu(data_path("drive_0708_imu_gpst.csv.gz"))
+    >>> log.hygiene.n_rows, log.hygiene.n_repeated, log.n_samples
+    (54858, 1138, 53720)
+    """
+    tol, gap = _check_policy(repeated, dt_tolerance, gap_factor)
+    name, lines = read_lines(path)
+    h, cols = _header(name, lines, comments=False)
+    for c in cols:
+        if c not in _DRIVE_IMU_COLS + ("imu_counter_ms",):
+            raise line_error(
+                name, h + 1,
+                f"unknown column {c!r}; expected {','.join(_DRIVE_IMU_COLS)}[,imu_counter_ms]",
+            )
+    missing = [c for c in _DRIVE_IMU_COLS if c not in cols]
+    if missing or len(set(cols)) != len(cols):
+        what = f"lacks {missing}" if missing else "repeats a column"
+        raise line_error(name, h + 1, f"the header {what}")
+    data, linenos, n_cut = _parse_csv_rows(name, lines, h + 1, len(cols), cut_ends=True)
+    week = data[:, cols.index("gps_week")]
+    if np.any(week != np.round(week)) or np.any(week < 0):
+        r = int(np.argmax((week != np.round(week)) | (week < 0)))
+        raise line_error(name, int(linenos[r]), f"gps_week {float(week[r])!r} is not a week number")
+    t = week * SECONDS_PER_WEEK + data[:, cols.index("gps_tow_s")]
+    vals = np.column_stack([data[:, cols.index(c)] for c in _DRIVE_IMU_COLS[2:]])
+    keep, hyg = _clean_imu(
+        name, t, vals, linenos, n_rows=len(t) + n_cut, n_cut=n_cut, repeated=repeated,
+        dt_tolerance=tol, gap_factor=gap, allow_duplicate_times=True,
+    )
+    return ImuLog(
+        t=readonly(t[keep]),
+        f_s=readonly(vals[keep, :3]),
+        omega_s=readonly(vals[keep, 3:]),
+        hygiene=hyg,
+    )

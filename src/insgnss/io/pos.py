@@ -1,0 +1,535 @@
+"""RTKLIB ``.pos`` solutions.
+
+Lines starting with ``%`` are header lines; the last of them before the data
+that starts with a time system (``GPST``) names the columns. Two variants are
+read: geodetic (``latitude(deg) longitude(deg) height(m)``, standard deviations
+``sdn sde sdu sdne sdeu sdun``, velocity ``vn ve vu``) and ECEF (``x-ecef(m)
+y-ecef(m) z-ecef(m)``, ``sdx sdy sdz sdxy sdyz sdzx``, velocity ``vx vy vz``).
+Time stamps are ``YYYY/MM/DD HH:MM:SS.sss`` or ``week tow``, in GPST only, and
+become GPS seconds (:mod:`insgnss.gnss.time`).
+RTKLIB writes the off-diagonal entries as *signed square roots*
+(``sqrt(|c|) * sign(c)``), so the covariance is ``c = sign(x) * x**2``.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import re
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._validate import as_array, readonly
+from ..earth import C_ne, ecef_to_geodetic, geodetic_to_ecef
+from ..gnss.time import GPS_EPOCH, SECONDS_PER_WEEK
+from ._text import PathLike, is_float, line_error, read_lines
+
+__all__ = [
+    "Q_FIX",
+    "Q_FLOAT",
+    "Q_SBAS",
+    "Q_DGPS",
+    "Q_SINGLE",
+    "Q_PPP",
+    "PosSolution",
+    "read_pos",
+]
+
+
+# RTKLIB solution quality flags (column Q)
+Q_FIX, Q_FLOAT, Q_SBAS, Q_DGPS, Q_SINGLE, Q_PPP = 1, 2, 3, 4, 5, 6
+
+
+@dataclass(frozen=True, eq=False)
+class PosSolution:
+    """A GNSS position (and velocity) solution read from an RTKLIB ``.pos`` file.
+
+    All arrays are read-only and have ``n`` = number of epochs rows.
+
+    Attributes
+    ----------
+    t_gps : ndarray, shape (n,)
+        GPS time [s since 1980-01-06 00:00:00 GPST, no leap seconds].
+    week : ndarray of int, shape (n,)
+        GPS week.
+    tow : ndarray, shape (n,)
+        GPS time of week [s].
+    lat, lon : ndarray, shape (n,)
+        Geodetic latitude and longitude, WGS84 [rad].
+    h : ndarray, shape (n,)
+        Height above the WGS84 ellipsoid [m] (MSL heights in the file plus
+        ``geoid_undulation_m``, see :func:`read_pos`).
+    r_e : ndarray, shape (n, 3)
+        ECEF position [m].
+    q : ndarray of int, shape (n,)
+        RTKLIB quality flag: 1 fix, 2 float, 3 SBAS, 4 DGPS, 5 single, 6 PPP.
+    ns : ndarray of int, shape (n,)
+        Number of satellites used.
+    cov_r_n : ndarray, shape (n, 3, 3)
+        Position covariance in local NED [m^2].
+    cov_r_e : ndarray, shape (n, 3, 3)
+        Position covariance in ECEF [m^2], ``C_ne @ cov_r_n @ C_ne.T``.
+    age : ndarray, shape (n,)
+        Age of differential corrections [s] (NaN when the column is absent).
+    ratio : ndarray, shape (n,)
+        Ambiguity ratio-test value (NaN when the column is absent).
+    v_n, v_e : ndarray, shape (n, 3), or None
+        Velocity in NED and in ECEF [m/s]; None when the file has no velocity.
+    cov_v_n, cov_v_e : ndarray, shape (n, 3, 3), or None
+        Velocity covariance in NED and ECEF [m^2/s^2]; None without velocity
+        standard deviations.
+    variant : {"geodetic", "ecef"}
+        Which position columns the file has.
+    height_datum : {"ellipsoidal", "msl", "none"}
+        How the file's heights were taken ("none" for the ECEF variant).
+    geoid_undulation_m : float
+        N added to MSL heights to get ``h`` [m] (0 unless ``height_datum`` is "msl").
+    source : str
+        The file read.
+    """
+
+    t_gps: NDArray[np.float64]
+    week: NDArray[np.int64]
+    tow: NDArray[np.float64]
+    lat: NDArray[np.float64]
+    lon: NDArray[np.float64]
+    h: NDArray[np.float64]
+    r_e: NDArray[np.float64]
+    q: NDArray[np.int64]
+    ns: NDArray[np.int64]
+    cov_r_n: NDArray[np.float64]
+    cov_r_e: NDArray[np.float64]
+    age: NDArray[np.float64]
+    ratio: NDArray[np.float64]
+    v_n: NDArray[np.float64] | None
+    v_e: NDArray[np.float64] | None
+    cov_v_n: NDArray[np.float64] | None
+    cov_v_e: NDArray[np.float64] | None
+    variant: str
+    height_datum: str
+    geoid_undulation_m: float
+    source: str
+
+    @property
+    def n_epochs(self) -> int:
+        """Number of epochs."""
+        return int(self.t_gps.size)
+
+    @property
+    def quality_counts(self) -> dict[int, int]:
+        """Number of epochs per quality flag, ``{q: count}``."""
+        values, counts = np.unique(self.q, return_counts=True)
+        return {int(v): int(c) for v, c in zip(values, counts, strict=True)}
+
+    @property
+    def fix_ratio(self) -> float:
+        """Fraction of epochs with an RTK fix (Q = 1), in [0, 1]."""
+        return float(np.mean(self.q == Q_FIX)) if self.q.size else 0.0
+
+
+# column base name -> (field, accepted units); units are the text in parentheses
+_POS_COMMON = {
+    "Q": ("q", ("",)),
+    "ns": ("ns", ("",)),
+    "age": ("age", ("s", "")),
+    "ratio": ("ratio", ("",)),
+}
+
+
+_POS_GEODETIC = {
+    "latitude": ("p0", ("deg",)),
+    "longitude": ("p1", ("deg",)),
+    "height": ("p2", ("m",)),
+    "sdn": ("s0", ("m",)),
+    "sde": ("s1", ("m",)),
+    "sdu": ("s2", ("m",)),
+    "sdne": ("s01", ("m",)),
+    "sdeu": ("s12", ("m",)),
+    "sdun": ("s20", ("m",)),
+    "vn": ("v0", ("m/s",)),
+    "ve": ("v1", ("m/s",)),
+    "vu": ("v2", ("m/s",)),
+    "sdvn": ("w0", ("", "m/s")),
+    "sdve": ("w1", ("", "m/s")),
+    "sdvu": ("w2", ("", "m/s")),
+    "sdvne": ("w01", ("", "m/s")),
+    "sdveu": ("w12", ("", "m/s")),
+    "sdvun": ("w20", ("", "m/s")),
+}
+
+
+_POS_ECEF = {
+    "x-ecef": ("p0", ("m",)),
+    "y-ecef": ("p1", ("m",)),
+    "z-ecef": ("p2", ("m",)),
+    "sdx": ("s0", ("m",)),
+    "sdy": ("s1", ("m",)),
+    "sdz": ("s2", ("m",)),
+    "sdxy": ("s01", ("m",)),
+    "sdyz": ("s12", ("m",)),
+    "sdzx": ("s20", ("m",)),
+    "vx": ("v0", ("m/s",)),
+    "vy": ("v1", ("m/s",)),
+    "vz": ("v2", ("m/s",)),
+    "sdvx": ("w0", ("", "m/s")),
+    "sdvy": ("w1", ("", "m/s")),
+    "sdvz": ("w2", ("", "m/s")),
+    "sdvxy": ("w01", ("", "m/s")),
+    "sdvyz": ("w12", ("", "m/s")),
+    "sdvzx": ("w20", ("", "m/s")),
+}
+
+
+_GROUPS = {
+    "position": ("p0", "p1", "p2"),
+    "standard deviation": ("s0", "s1", "s2", "s01", "s12", "s20"),
+    "velocity": ("v0", "v1", "v2"),
+    "velocity standard deviation": ("w0", "w1", "w2", "w01", "w12", "w20"),
+}
+
+
+_TIME_SYSTEMS = ("GPST", "UTC", "JST")
+
+
+_SPLIT = re.compile(r"[\s,]+")
+
+
+_COLUMN = re.compile(r"^([^()]+)(?:\(([^()]*)\))?$")
+
+
+def _parse_pos_header(name: str, lineno: int, tokens: list[str]) -> tuple[str, list[str]]:
+    """Map the column names of a ``%  GPST ...`` line to field keys; return (variant, keys)."""
+    if tokens[0] != "GPST":
+        raise line_error(
+            name, lineno, f"time system {tokens[0]!r} is not supported, expected 'GPST' "
+            "(UTC or JST stamps would need leap seconds; write the solution in GPST)"
+        )
+    keys: list[str] = []
+    variant = None
+    for tok in tokens[1:]:
+        m = _COLUMN.match(tok)
+        base, unit = (m.group(1), m.group(2) or "") if m else (tok, "")
+        for table, which in ((_POS_COMMON, None), (_POS_GEODETIC, "geodetic"), (_POS_ECEF, "ecef")):
+            if base in table and unit in table[base][1]:
+                if which is not None:
+                    if variant is not None and variant != which:
+                        raise line_error(
+                            name, lineno,
+                            f"column {tok!r} mixes ECEF and geodetic columns in one header",
+                        )
+                    variant = which
+                key = table[base][0]
+                break
+        else:
+            raise line_error(
+                name, lineno,
+                f"unknown column {tok!r} in the .pos header (expected geodetic "
+                "latitude(deg)/longitude(deg)/height(m) or ECEF x-ecef(m)/y-ecef(m)/z-ecef(m) "
+                "columns as RTKLIB writes them)",
+            )
+        if key in keys:
+            raise line_error(name, lineno, f"column {tok!r} appears twice")
+        keys.append(key)
+    if variant is None:
+        raise line_error(name, lineno, "the .pos header names no position columns")
+    for group, members in _GROUPS.items():
+        have = [k for k in members if k in keys]
+        if group in ("position", "standard deviation") and len(have) != len(members):
+            raise line_error(name, lineno, f"the .pos header lacks {group} columns")
+        if have and len(have) != len(members):
+            raise line_error(
+                name, lineno, f"the .pos header has an incomplete set of {group} columns"
+            )
+    for k in ("q", "ns"):
+        if k not in keys:
+            raise line_error(
+                name, lineno, f"the .pos header lacks the {'Q' if k == 'q' else k} column"
+            )
+    if any(k.startswith("w") for k in keys) and "v0" not in keys:
+        raise line_error(name, lineno, "the .pos header has velocity deviations but no velocity")
+    return variant, keys
+
+
+def _parse_pos_time(name: str, lineno: int, a: str, b: str) -> tuple[int, float]:
+    """Return (days since the GPS epoch, seconds of day), or (week * 7, tow) for ``week tow``."""
+    try:
+        if "/" in a:
+            y, mo, d = (int(x) for x in a.split("/"))
+            hh, mm, ss = b.split(":")
+            days = (_dt.date(y, mo, d) - GPS_EPOCH).days
+            sod = int(hh) * 3600 + int(mm) * 60 + float(ss)
+            if not (0 <= int(hh) < 24 and 0 <= int(mm) < 60 and 0.0 <= float(ss) < 61.0):
+                raise ValueError("out of range")
+        else:
+            week, tow = int(a), float(b)
+            if week < 0 or not (0.0 <= tow < SECONDS_PER_WEEK):
+                raise ValueError("out of range")
+            return week * 7, tow
+    except ValueError:
+        raise line_error(
+            name, lineno,
+            f"time stamp {a + ' ' + b!r} is not 'YYYY/MM/DD HH:MM:SS.sss' nor 'week tow'",
+        ) from None
+    if days < 0:
+        raise line_error(
+            name, lineno, f"time stamp {a + ' ' + b!r} is before the GPS epoch 1980-01-06"
+        )
+    return days, sod
+
+
+def _signed_cov(sd: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Covariance matrices (n, 3, 3) from RTKLIB's signed roots ``[s0 s1 s2 s01 s12 s20]``.
+
+    ``c = sign(x) * x**2``; the axes are those of the file's columns, in their
+    order: (north, east, up) for ``sdn sde sdu sdne sdeu sdun``, (x, y, z) for
+    ``sdx sdy sdz sdxy sdyz sdzx``.
+    """
+    c = np.sign(sd) * sd * sd
+    out = np.empty((sd.shape[0], 3, 3))
+    out[:, 0, 0], out[:, 1, 1], out[:, 2, 2] = c[:, 0], c[:, 1], c[:, 2]
+    out[:, 0, 1] = out[:, 1, 0] = c[:, 3]
+    out[:, 1, 2] = out[:, 2, 1] = c[:, 4]
+    out[:, 2, 0] = out[:, 0, 2] = c[:, 5]
+    return out
+
+
+_NEU_TO_NED = np.diag([1.0, 1.0, -1.0])
+
+
+def read_pos(
+    path: PathLike,
+    *,
+    height: Literal["auto", "ellipsoidal", "msl"] = "auto",
+    geoid_undulation_m: float = 0.0,
+) -> PosSolution:
+    """Read an RTKLIB ``.pos`` solution file (plain or ``.gz``).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file; gzip compression is recognised by its content.
+    height : {"auto", "ellipsoidal", "msl"}
+        What the geodetic variant's ``height(m)`` column means. "ellipsoidal":
+        height above the WGS84 ellipsoid (RTKLIB's default). "msl": height above
+        mean sea level (the geoid), as written by RTKLIB with
+        ``out-height = geodetic`` or by converters that copy a receiver's MSL
+        height (as upstream did for the shipped drive). "auto": what the header
+        line ``(lat/lon/height=WGS84/ellipsoidal`` or ``.../geodetic`` says, else
+        ellipsoidal. Must be "auto" for the ECEF variant.
+    geoid_undulation_m : float
+        Geoid undulation N [m] at the site, used only for MSL heights: the
+        ellipsoidal height is ``h = H_msl + N``. Default 0, which leaves the
+        MSL heights as they are. N is negative where the geoid lies below the
+        ellipsoid: near Boulder, Colorado (the shipped drive) N is about -17 m,
+        so ellipsoidal heights there are about 17 m *smaller* than MSL heights.
+
+    Returns
+    -------
+    PosSolution
+
+    Raises
+    ------
+    ValueError
+        Naming the file and line: a header that is not a ``.pos`` column header,
+        an unknown or missing column, a line with too few or too many fields, a
+        value that is not a number, a negative standard deviation, a time stamp
+        that does not increase, or a height option that contradicts the file.
+
+    Notes
+    -----
+    RTKLIB's order of the standard deviations is ENU-based, ``sdn sde sdu sdne
+    sdeu sdun``, each off-diagonal a signed root ``sign(c) * sqrt(|c|)``. In
+    NED the down axis is minus up, so the covariances with down change sign:
+    ``cov_nd = -cov_nu``, ``cov_ed = -cov_eu``, ``var_d = var_u``;
+    ``cov_ne`` is unchanged. Velocity ``vu`` is up: ``v_n = [vn, ve, -vu]``.
+    The ECEF covariance is ``C_ne @ cov_r_n @ C_ne.T`` at each epoch's position.
+
+    Examples
+    --------
+    >>> sol = read_pos(data_path("gnss_1934_sf.pos.gz"), height="msl",
+    ...                geoid_undulation_m=-17.0)
+    >>> sol.n_epochs, sol.cov_r_n.shape
+    (2197, (2197, 3, 3))
+    """
+    if height not in ("auto", "ellipsoidal", "msl"):
+        raise ValueError(f"Expected `height` to be 'auto', 'ellipsoidal' or 'msl', got {height!r}")
+    n_und = float(as_array(geoid_undulation_m, "geoid_undulation_m", ()))
+    name, lines = read_lines(path)
+
+    header_keys: list[str] | None = None
+    variant = ""
+    stated_datum: str | None = None
+    rows: list[list[float]] = []
+    days_sod: list[tuple[int, float]] = []
+    linenos: list[int] = []
+    first_content = True
+    for lineno, line in enumerate(lines, start=1):
+        s = line.strip()
+        if not s:
+            continue
+        if s.startswith("%"):
+            body = s[1:].strip()
+            if "height=" in body and "/ellipsoidal" in body:
+                stated_datum = "ellipsoidal"
+            elif "height=" in body and "/geodetic" in body:
+                stated_datum = "msl"
+            tokens = [t for t in _SPLIT.split(body) if t]
+            if tokens and tokens[0] in _TIME_SYSTEMS and len(tokens) > 1 and not rows:
+                variant, header_keys = _parse_pos_header(name, lineno, tokens)
+            first_content = False
+            continue
+        if header_keys is None:
+            what = "file starts" if first_content else "data start"
+            raise line_error(
+                name, lineno,
+                f"not an RTKLIB .pos file: the {what} without a '%  GPST ...' column header line",
+            )
+        tokens = [t for t in _SPLIT.split(s) if t]
+        if len(tokens) != 2 + len(header_keys):
+            raise line_error(
+                name, lineno,
+                f"expected {2 + len(header_keys)} fields (time and {len(header_keys)} columns), "
+                f"got {len(tokens)}: the line is truncated or malformed",
+            )
+        days_sod.append(_parse_pos_time(name, lineno, tokens[0], tokens[1]))
+        try:
+            values = [float(x) for x in tokens[2:]]
+        except ValueError:
+            bad = next(x for x in tokens[2:] if not is_float(x))
+            raise line_error(name, lineno, f"field {bad!r} is not a number") from None
+        if not all(math.isfinite(v) for v in values):
+            raise line_error(name, lineno, "a field is not finite (nan or inf)")
+        rows.append(values)
+        linenos.append(lineno)
+    if header_keys is None:
+        raise line_error(
+            name, max(len(lines), 1), "not an RTKLIB .pos file: no '%  GPST ...' header"
+        )
+    if not rows:
+        raise line_error(name, len(lines), "the .pos file has a header but no epochs")
+
+    data = np.array(rows)
+    col = {k: data[:, i] for i, k in enumerate(header_keys)}
+    days = np.array([d for d, _ in days_sod], dtype=np.int64)
+    sod = np.array([x for _, x in days_sod])
+    t_gps = days * 86400.0 + sod
+    d = np.diff(t_gps)
+    if np.any(d <= 0):
+        k = int(np.argmax(d <= 0)) + 1
+        word = "repeats" if d[k - 1] == 0 else "goes backwards from"
+        raise line_error(
+            name, linenos[k],
+            f"time {t_gps[k]:.3f} s {word} the previous epoch's {t_gps[k - 1]:.3f} s "
+            f"(line {linenos[k - 1]})",
+        )
+    week = days // 7
+    tow = (days - week * 7) * 86400.0 + sod
+
+    for key, label in (("q", "Q"), ("ns", "ns")):
+        v = col[key]
+        if np.any((v != np.round(v)) | (v < 0)):
+            k = int(np.argmax((v != np.round(v)) | (v < 0)))
+            raise line_error(
+                name, linenos[k], f"{label} = {float(v[k])!r} is not a non-negative integer"
+            )
+    for prefix in ("s", "w"):
+        for key in (prefix + "0", prefix + "1", prefix + "2"):
+            if key in col and np.any(col[key] < 0):
+                k = int(np.argmax(col[key] < 0))
+                bad = float(col[key][k])
+                raise line_error(name, linenos[k], f"standard deviation {bad!r} is negative")
+
+    pos = np.column_stack([col["p0"], col["p1"], col["p2"]])
+    if variant == "geodetic":
+        if height == "auto":
+            datum = stated_datum or "ellipsoidal"
+        elif stated_datum is not None and height != stated_datum:
+            raise ValueError(
+                f"{name}: `height` = {height!r} contradicts the header, which states "
+                f"{stated_datum} heights"
+            )
+        else:
+            datum = height
+        if datum == "ellipsoidal" and n_und != 0.0:
+            raise ValueError(
+                f"{name}: `geoid_undulation_m` = {n_und!r} was given but the heights are taken "
+                "as ellipsoidal; pass height='msl' to convert MSL heights"
+            )
+        lat = np.radians(pos[:, 0])
+        lon = np.radians(pos[:, 1])
+        if np.any(np.abs(lat) > np.pi / 2):
+            k = int(np.argmax(np.abs(lat) > np.pi / 2))
+            raise line_error(
+                name, linenos[k], f"latitude {float(pos[k, 0])!r} deg is outside [-90, 90]"
+            )
+        h = pos[:, 2] + (n_und if datum == "msl" else 0.0)
+        r_e = geodetic_to_ecef(lat, lon, h)
+        C = C_ne(lat, lon)
+        cov_n = _NEU_TO_NED @ _signed_cov(_stack(col, "s")) @ _NEU_TO_NED
+        cov_e = C @ cov_n @ np.swapaxes(C, -1, -2)
+    else:
+        if height != "auto" or n_und != 0.0:
+            raise ValueError(
+                f"{name}: ECEF positions have no height datum; leave `height` and "
+                "`geoid_undulation_m` at their defaults"
+            )
+        datum = "none"
+        r_e = pos
+        lat, lon, h = ecef_to_geodetic(r_e)
+        C = C_ne(lat, lon)
+        cov_e = _signed_cov(_stack(col, "s"))
+        cov_n = np.swapaxes(C, -1, -2) @ cov_e @ C
+
+    v_n = v_e = cov_v_n = cov_v_e = None
+    if "v0" in col:
+        v = np.column_stack([col["v0"], col["v1"], col["v2"]])
+        if variant == "geodetic":
+            v_n = v @ _NEU_TO_NED
+            v_e = np.einsum("nij,nj->ni", C, v_n)
+        else:
+            v_e = v
+            v_n = np.einsum("nji,nj->ni", C, v_e)
+        if "w0" in col:
+            cv = _signed_cov(_stack(col, "w"))
+            if variant == "geodetic":
+                cov_v_n = _NEU_TO_NED @ cv @ _NEU_TO_NED
+                cov_v_e = C @ cov_v_n @ np.swapaxes(C, -1, -2)
+            else:
+                cov_v_e = cv
+                cov_v_n = np.swapaxes(C, -1, -2) @ cov_v_e @ C
+
+    nan = np.full(t_gps.shape, np.nan)
+
+    def ro(a):
+        return None if a is None else readonly(np.ascontiguousarray(a))
+
+    return PosSolution(
+        t_gps=ro(t_gps),
+        week=ro(week),
+        tow=ro(tow),
+        lat=ro(np.asarray(lat, dtype=float)),
+        lon=ro(np.asarray(lon, dtype=float)),
+        h=ro(np.asarray(h, dtype=float)),
+        r_e=ro(np.asarray(r_e, dtype=float)),
+        q=ro(col["q"].astype(np.int64)),
+        ns=ro(col["ns"].astype(np.int64)),
+        cov_r_n=ro(cov_n),
+        cov_r_e=ro(cov_e),
+        age=ro(col.get("age", nan).copy()),
+        ratio=ro(col.get("ratio", nan).copy()),
+        v_n=ro(v_n),
+        v_e=ro(v_e),
+        cov_v_n=ro(cov_v_n),
+        cov_v_e=ro(cov_v_e),
+        variant=variant,
+        height_datum=datum,
+        geoid_undulation_m=n_und if datum == "msl" else 0.0,
+        source=name,
+    )
+
+
+def _stack(col: dict[str, NDArray], prefix: str) -> NDArray[np.float64]:
+    return np.column_stack([col[prefix + k] for k in ("0", "1", "2", "01", "12", "20")])

@@ -1,0 +1,140 @@
+"""How an IMU and a GNSS antenna sit on the vehicle: rotation, lever arms, time offset.
+
+Frames: ``s`` are the raw sensor axes of an IMU, ``b`` the vehicle body axes
+forward-right-down, which is the ``p`` frame of the rest of the library.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._validate import as_array, readonly
+from .attitude import euler_to_dcm
+
+__all__ = [
+    "BodyImuLog",
+    "Mounting",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class BodyImuLog:
+    """IMU samples rotated into the body axes and shifted onto the GNSS time base.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Sample times, corrected by the mounting's time offset [s].
+    f_b : ndarray, shape (n, 3)
+        Specific force, body axes FRD [m/s^2].
+    omega_b : ndarray, shape (n, 3)
+        Angular rate of the body relative to inertial space (omega_ib), body
+        axes FRD [rad/s].
+    hygiene : object
+        Carried over from the sensor log.
+    """
+
+    t: NDArray[np.float64]
+    f_b: NDArray[np.float64]
+    omega_b: NDArray[np.float64]
+    hygiene: object
+
+
+@dataclass(frozen=True, eq=False)
+class Mounting:
+    """How an IMU and a GNSS antenna sit on the vehicle.
+
+    Attributes
+    ----------
+    C_bs : ndarray, shape (3, 3)
+        Rotation from sensor to body axes: ``f_b = C_bs @ f_s``.
+    lever_arm_imu_b : ndarray, shape (3,)
+        Position of the IMU from the body origin, body axes FRD [m].
+    lever_arm_antenna_b : ndarray, shape (3,)
+        Position of the GNSS antenna phase centre from the body origin, body
+        axes FRD [m].
+    imu_time_offset_s : float
+        Added to the IMU log's time stamps to get the time of the sample on
+        the GNSS time base [s] (negative for a logging delay).
+
+    Examples
+    --------
+    >>> m = Mounting(np.diag([-1.0, 1.0, -1.0]), [0, 0, -0.65], [0, -0.05, -0.65])
+    >>> m.antenna_lever_arm_p
+    array([ 0.  , -0.05,  0.  ])
+    """
+
+    C_bs: NDArray[np.float64]
+    lever_arm_imu_b: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    lever_arm_antenna_b: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    imu_time_offset_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        C = as_array(self.C_bs, "C_bs", (3, 3)).copy()
+        err = float(np.max(np.abs(C @ C.T - np.eye(3))))
+        if err > 1e-9 or np.linalg.det(C) < 0:
+            raise ValueError(
+                "Expected `C_bs` to be a rotation matrix (orthonormal, det +1), got "
+                f"max |C C^T - I| = {err:.3g}, det = {np.linalg.det(C):.6g}"
+            )
+        object.__setattr__(self, "C_bs", readonly(C))
+        for attr in ("lever_arm_imu_b", "lever_arm_antenna_b"):
+            arm = as_array(getattr(self, attr), attr, (3,)).copy()
+            object.__setattr__(self, attr, readonly(arm))
+        offset = float(as_array(self.imu_time_offset_s, "imu_time_offset_s", ()))
+        object.__setattr__(self, "imu_time_offset_s", offset)
+
+    @classmethod
+    def from_euler(
+        cls,
+        roll: float,
+        pitch: float,
+        yaw: float,
+        *,
+        lever_arm_imu_b: ArrayLike = (0.0, 0.0, 0.0),
+        lever_arm_antenna_b: ArrayLike = (0.0, 0.0, 0.0),
+        imu_time_offset_s: float = 0.0,
+    ) -> Mounting:
+        """Mounting from Euler angles [rad] in Groves' Euler-to-matrix convention.
+
+        ``C_bs = euler_to_dcm(roll, pitch, yaw).T``: the angles are the attitude
+        of the body axes in the sensor axes (``C_sb = euler_to_dcm(...)``, ZYX),
+        which is ``f_body = Euler_to_CTM([roll, pitch, yaw]) @ f_sensor`` in
+        Groves' and upstream rtklibexplorer's code.
+        """
+        C_sb = euler_to_dcm(roll, pitch, yaw)
+        return cls(C_sb.T, lever_arm_imu_b, lever_arm_antenna_b, imu_time_offset_s)
+
+    @property
+    def antenna_lever_arm_p(self) -> NDArray[np.float64]:
+        """Lever arm from the IMU to the antenna, body axes FRD [m] (shape (3,))."""
+        return self.lever_arm_antenna_b - self.lever_arm_imu_b
+
+    def apply(self, log: Any) -> BodyImuLog:
+        """Rotate a sensor-axes log into the body axes and shift its times.
+
+        Parameters
+        ----------
+        log : ImuLog or any object with ``t``, ``f_s``, ``omega_s`` (and ``hygiene``)
+            Samples in sensor axes (:class:`insgnss.io.imu_csv.ImuLog`).
+
+        Returns
+        -------
+        BodyImuLog
+            ``t + imu_time_offset_s``, ``f_b = C_bs @ f_s``, ``omega_b = C_bs @ omega_s``.
+        """
+        if not all(hasattr(log, a) for a in ("t", "f_s", "omega_s")):
+            raise TypeError(
+                "Expected `log` to be an ImuLog (with t, f_s, omega_s in sensor axes), "
+                f"got {type(log).__name__}"
+            )
+        return BodyImuLog(
+            t=readonly(log.t + self.imu_time_offset_s),
+            f_b=readonly(log.f_s @ self.C_bs.T),
+            omega_b=readonly(log.omega_s @ self.C_bs.T),
+            hygiene=getattr(log, "hygiene", None),
+        )

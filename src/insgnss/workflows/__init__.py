@@ -1,0 +1,7 @@
+"""Workflows: the core composed for one job.
+
+- :mod:`~insgnss.workflows.realdata` - a recorded IMU log and GNSS solution to filter inputs;
+- :mod:`~insgnss.workflows.gravimetry` - gravity-disturbance output of the 18-state filter;
+- :mod:`~insgnss.workflows.survey_study` - the simulated gravimetry study
+  (the one workflow here that imports :mod:`insgnss.sim`).
+"""
