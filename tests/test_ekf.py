@@ -48,6 +48,7 @@ def mc_runs():
     return [one_run(seed, IMU, layout=LAYOUT) for seed in range(N_RUNS)]
 
 
+@pytest.mark.slow
 def test_monte_carlo_consistency(mc_runs):
     """ANEES of position, velocity, attitude in the two-sided 95 % chi-square interval
     (30 runs x 5 checkpoints 60 s apart); RMS(error/sigma) of each of the 15 states in
@@ -69,6 +70,7 @@ def test_monte_carlo_consistency(mc_runs):
         ("R / 10", {"r_scale": 0.1}),
     ],
 )
+@pytest.mark.slow
 def test_consistency_check_fails_for_mistuned_filter(kind, kwargs):
     """The check above has teeth: a filter whose Q or R is off by 10 fails it
     (measured ANEES 0.5-2.5 or 6-80 against the interval [2.6, 3.4])."""
@@ -76,6 +78,7 @@ def test_consistency_check_fails_for_mistuned_filter(kind, kwargs):
     assert not is_consistent(consistency(runs, check_every_s=60.0)), kind
 
 
+@pytest.mark.slow
 def test_biases_recovered(mc_runs):
     """Final bias errors within 3 sigma (at least 95 % of runs x axes), and the sigma
     shrinks below a fraction of the prior: accelerometers 0.3, horizontal gyros 0.5,
@@ -92,6 +95,7 @@ def test_biases_recovered(mc_runs):
         assert ratio[NAV15["dw_p"]][2] < 0.75, ratio
 
 
+@pytest.mark.slow
 def test_outage_inside_three_sigma(mc_runs):
     """During the 60 s outage the NED position error stays inside +-3 sigma (every
     epoch, every axis) in at least 95 % of the runs."""
@@ -109,6 +113,7 @@ def test_outage_inside_three_sigma(mc_runs):
     assert np.sqrt(r.P[sel][-1, 0, 0]) > 3 * np.sqrt(r.P[sel][0, 0, 0])
 
 
+@pytest.mark.slow
 def test_innovations_consistent(mc_runs):
     """NIS of the position and velocity updates average to their dimension (3)."""
     nis = {k: np.concatenate([r.result.innovations[k].nis for r in mc_runs])
@@ -152,6 +157,7 @@ def test_open_and_closed_loop_agree_on_small_errors():
     np.testing.assert_allclose(a.sigma, b.sigma, rtol=0.01)
 
 
+@pytest.mark.slow
 def test_static_mems_with_zupt():
     """10 min at rest, consumer MEMS, ZUPT (1 cm/s, 10 Hz) and ZARU (1 Hz): velocity
     error below 1 cm/s (posterior sigma ~2.5 mm), roll and pitch within 3 sigma; the yaw
@@ -202,6 +208,7 @@ def test_static_mems_with_zupt():
     assert yaw_sig["zupt+heading"][-1] < 0.2 * yaw_sig["zupt"][-1]
 
 
+@pytest.mark.slow
 def test_outliers_rejected():
     """5 % of GNSS position epochs displaced by 50 m: all rejected by the gate, and the
     position RMS stays within 10 % of the clean run."""

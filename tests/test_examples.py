@@ -33,6 +33,8 @@ from insgnss.imu import INDUSTRIAL, TACTICAL  # noqa: E402
 from insgnss.measurements import GnssPosition, Heading, ZeroVelocity  # noqa: E402
 from insgnss.sim.scenarios import car_drive
 
+pytestmark = pytest.mark.slow  # runs the examples / the real drive: minutes
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 GNSS_SIGMA_N = np.array([0.5, 0.5, 1.0])  # the scenarios' GNSS position noise [m]
 

@@ -133,6 +133,7 @@ def survey():
     return sv, run, assess(sv, run)
 
 
+@pytest.mark.slow
 def test_survey_geometry(survey):
     sv, _, a = survey
     assert sv.duration_s == pytest.approx(938.5, abs=0.1)
@@ -152,6 +153,7 @@ def test_survey_geometry(survey):
     assert np.abs(df_p + dg_p).max() < 1e-12
 
 
+@pytest.mark.slow
 def test_gm_model_from_field(survey):
     _, run, _ = survey
     st = run.stats
@@ -159,6 +161,7 @@ def test_gm_model_from_field(survey):
     assert run.gravity.tau == pytest.approx(st.corr_distance_m / 70.0)
 
 
+@pytest.mark.slow
 def test_smoothed_lowpassed_down_component_within_1_mgal(survey):
     _, _, a = survey
     s = a.smoothed_lp_score
@@ -166,6 +169,7 @@ def test_smoothed_lowpassed_down_component_within_1_mgal(survey):
     assert a.smoothed_lp_score.n > 4000  # 2 x 214 s of 10 Hz line epochs
 
 
+@pytest.mark.slow
 def test_smoother_beats_forward_filter(survey):
     _, _, a = survey
     assert a.smoothed_score.rms_mgal < 0.7 * a.forward_score.rms_mgal
@@ -174,12 +178,14 @@ def test_smoother_beats_forward_filter(survey):
     assert np.all(a.smoothed.sigma_down[a.mask] < a.forward.sigma_down[a.mask])
 
 
+@pytest.mark.slow
 def test_error_within_smoother_3_sigma(survey):
     """Raw errors (no level removed) against the smoothed sigma of the down component."""
     _, _, a = survey
     assert a.inside_3sigma >= 0.95
 
 
+@pytest.mark.slow
 def test_horizontal_components_reported_with_sigmas(survey):
     _, run, a = survey
     g = gravity_output(run.smoothed)
@@ -196,6 +202,7 @@ def test_horizontal_components_reported_with_sigmas(survey):
     assert np.allclose(np.einsum("kij,kj->ki", Cne, g.ned), -run.smoothed.x[:, lay["dg_e"]])
 
 
+@pytest.mark.slow
 def test_no_disturbance_stays_within_3_sigma_of_zero(survey):
     _, run, _ = survey
     zero = PointMasses(np.zeros((0, 3)), np.zeros(0))
@@ -224,6 +231,7 @@ def test_filter_imu_model_keeps_prior_and_drift():
     assert GRAV18.dim == 18
 
 
+@pytest.mark.slow
 def test_example_runs_and_reports(tmp_path, capsys):
     """The example on a one-line 6 km survey (8 minutes of flight), plots included."""
     import importlib.util

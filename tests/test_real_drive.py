@@ -38,6 +38,8 @@ from insgnss.workflows.realdata import (
     zaru_measurements,
 )
 
+pytestmark = pytest.mark.slow  # runs the examples / the real drive: minutes
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 DEG = np.pi / 180.0
 

@@ -250,6 +250,7 @@ def rest_run():
     return _free_inertial(traj, 100.0)
 
 
+@pytest.mark.slow
 def test_strapdown_at_rest_one_hour_position(rest_run):
     """Exact increments at rest, 1 h at 100 Hz: the position stays within 1 mm."""
     nav, truth = rest_run
@@ -257,6 +258,7 @@ def test_strapdown_at_rest_one_hour_position(rest_run):
     assert err.max() < 1e-3, f"max position error {err.max():.3e} m"
 
 
+@pytest.mark.slow
 def test_strapdown_at_rest_one_hour_attitude(rest_run):
     nav, truth = rest_run
     err = _attitude_error(truth.C_pe, nav.C_pe)

@@ -187,6 +187,7 @@ def drive():
     return sc, res, smooth(res)
 
 
+@pytest.mark.slow
 def test_smoother_reduces_outage_error(drive):
     sc, res, sm = drive
     assert isinstance(sm, SmoothedResult) and sm.n_pinv == 0
@@ -207,6 +208,7 @@ def test_smoother_reduces_outage_error(drive):
     assert 1.5 < nees.mean() < 4.5
 
 
+@pytest.mark.slow
 def test_smoothed_nav_at_imu_rate(drive):
     sc, res, sm = drive
     nav = smooth_nav(res, sm)

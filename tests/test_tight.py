@@ -376,6 +376,7 @@ def monte_carlo(trajectory):
     return runs
 
 
+@pytest.mark.slow
 def test_premise_six_or_more_satellites(monte_carlo):
     assert min(r["ts"].obs.n_visible.min() for r in monte_carlo) >= 6
     assert monte_carlo[0]["tight"].layout.dim == MC_LAYOUT.dim + 2
@@ -387,6 +388,7 @@ def _rms(monte_carlo, kind: str) -> float:
     return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
 
 
+@pytest.mark.slow
 def test_tight_at_least_as_accurate_as_loose(monte_carlo):
     """Same pseudoranges, white noise: both weight them optimally, tight also uses the
     clock dynamics, so equality is expected; the tolerance 5 % is ten times the
@@ -413,6 +415,7 @@ def _anees(monte_carlo, kind: str, block: slice) -> tuple[float, tuple[float, fl
 BLOCKS = {"position": slice(0, 3), "velocity": slice(3, 6), "attitude": slice(6, 9)}
 
 
+@pytest.mark.slow
 def test_nees_consistent(monte_carlo):
     """ANEES of position, velocity and attitude in the 95 % interval chi2(3 m) / m
     ([2.46, 3.59] for m = 12 runs x 6 checkpoints).
@@ -432,6 +435,7 @@ def test_nees_consistent(monte_carlo):
         assert a17 < 4.5, (name, a17)  # optimistic by < 25 % in sigma
 
 
+@pytest.mark.slow
 def test_innovations_consistent(monte_carlo):
     """Mean NIS of each kind in its 95 % interval chi2(n) / n; rejections as the gate
     probability predicts (Poisson, 99.9 %)."""
@@ -465,6 +469,7 @@ def two_satellites(trajectory):
     return runs
 
 
+@pytest.mark.slow
 def test_two_satellites(two_satellites, trajectory):
     sq = {"loose": [], "tight": []}
     for ts, res_l, res_t in two_satellites:
@@ -526,6 +531,7 @@ def test_open_loop_agrees_with_closed_loop(trajectory):
     np.testing.assert_allclose(out[False][1], out[True][1], atol=0.1)
 
 
+@pytest.mark.slow
 def test_gate_rejects_a_faulty_satellite(monte_carlo):
     run = monte_carlo[0]
     ts = run["ts"]
@@ -614,6 +620,7 @@ def test_bad_input(short_drive):
 # --- the example -----------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_example_runs_and_tight_wins_with_few_satellites():
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
     try:

@@ -237,3 +237,46 @@ def quat_cumprod(q: NDArray, block: int | None = None) -> NDArray:
     local[:, :, 1:] = quat_mul(totals[:, None, :-1], local[:, :, 1:])
     out = local.transpose(0, 2, 1).reshape(4, nb * block)
     return out[:, : n] if pad else out
+
+
+def cross(a: NDArray, b: NDArray) -> NDArray:
+    """Cross product ``a x b`` of two (3,) vectors or of component-first (3, ...) stacks.
+
+    Faster than ``np.cross`` for single vectors and for stacks; the one cross
+    product of the library.
+
+    Examples
+    --------
+    >>> cross(np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
+    array([0., 0., 1.])
+    """
+    if a.ndim == 1 and b.ndim == 1:
+        return np.array(
+            [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+        )
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    np.multiply(a[1], b[2], out=out[0])
+    out[0] -= a[2] * b[1]
+    np.multiply(a[2], b[0], out=out[1])
+    out[1] -= a[0] * b[2]
+    np.multiply(a[0], b[1], out=out[2])
+    out[2] -= a[1] * b[0]
+    return out
+
+
+def rodrigues(phi: NDArray) -> NDArray:
+    """``exp([phi x])`` of one (3,) rotation vector, without input checks (hot path).
+
+    Rodrigues' formula, with its series below 1e-4 rad; :func:`rotvec_to_dcm`
+    is the checked, stacked version.
+    """
+    a2 = float(phi @ phi)
+    if a2 < 1e-8:
+        s1 = 1.0 - a2 / 6.0
+        s2 = 0.5 - a2 / 24.0
+    else:
+        a = np.sqrt(a2)
+        s1 = np.sin(a) / a
+        s2 = (1.0 - np.cos(a)) / a2
+    K = np.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]])
+    return np.eye(3) + s1 * K + s2 * (K @ K)

@@ -183,7 +183,7 @@ def _zonal_coefficients() -> tuple[NDArray, NDArray]:
 
     With P_2n(u) = sum_k p_nk w^k and P_2n'(u) = u sum_k q_nk w^k, the sums
     ``A(t, w) = sum_n J_2n t^n [(2n+1) P_2n + w Q_n]`` and
-    ``Bq(t, w) = sum_n J_2n t^n Q_n`` give (see :func:`_gravitation_xyz`)
+    ``Bq(t, w) = sum_n J_2n t^n Q_n`` give (see :func:`gravitation_xyz`)
     ``g = -GM/r^3 [(1 - A) x, (1 - A) y, (1 - A + Bq) z]``.
     Returned as ``alpha[k, n-1]``, ``beta[k, n-1]``: the coefficient of ``w^k t^n``.
     """
@@ -231,7 +231,7 @@ def _horner2(plan: tuple[tuple[float, ...], ...], t: NDArray, w: NDArray) -> NDA
 _PLAN_A, _PLAN_B = _horner_plan(_ALPHA), _horner_plan(_BETA)
 
 
-def _gravitation_xyz(x: NDArray, y: NDArray, z: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+def gravitation_xyz(x: NDArray, y: NDArray, z: NDArray) -> tuple[NDArray, NDArray, NDArray]:
     """Normal gravitation, the gradient of V = GM/r [1 - sum_n J_2n (a/r)^2n P_2n(z/r)].
 
     With u = z/r and d u / d x_i = (delta_i3 - u x_i / r) / r::
@@ -253,8 +253,8 @@ def _gravitation_xyz(x: NDArray, y: NDArray, z: NDArray) -> tuple[NDArray, NDArr
 
 
 def _gravitation(r: NDArray) -> NDArray:
-    """:func:`_gravitation_xyz` on arrays of shape (..., 3)."""
-    gx, gy, gz = _gravitation_xyz(r[..., 0], r[..., 1], r[..., 2])
+    """:func:`gravitation_xyz` on arrays of shape (..., 3)."""
+    gx, gy, gz = gravitation_xyz(r[..., 0], r[..., 1], r[..., 2])
     return np.stack([gx, gy, gz], axis=-1)
 
 

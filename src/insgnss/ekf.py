@@ -51,7 +51,7 @@ from .attitude import rotvec_to_dcm
 from .errors import NAV15, GravitySpec, StateLayout, with_turn_on
 from .imu import ImuSpec
 from .measurements import Measurement, correct_state
-from .strapdown import GravityFn, NavSeries, NavState, _integrate, _resolve_gravitation
+from .strapdown import GravityFn, NavSeries, NavState, integrate_unchecked, resolve_gravitation
 
 __all__ = [
     "AuxModel",
@@ -413,7 +413,7 @@ class ErrorStateEKF:
         self._f_lp = self._f_p.copy()  # low-passed specific force for F
         self._zupt_t = -np.inf  # time of the last accepted ZUPT
         self._pending = _Pending()
-        self._grav = _resolve_gravitation(config.gravitation)
+        self._grav = resolve_gravitation(config.gravitation)
         self._beta_a = 1.0 / config.imu.accel_bias_tau
         self._beta_w = 1.0 / config.imu.gyro_bias_tau
         self.last_transition: NDArray | None = None  #: Phi of the last propagation
@@ -508,7 +508,7 @@ class ErrorStateEKF:
         if self.config.closed_loop:
             dth = dth - self.gyro_correction * dt[:, None]
             dv = dv - self.accel_correction * dt[:, None]
-        out = _integrate(self._nav, t, dth, dv, self._prev_dth, self._prev_dv, self._grav)
+        out = integrate_unchecked(self._nav, t, dth, dv, self._prev_dth, self._prev_dv, self._grav)
         self._prev_dth = dth[-1]
         self._prev_dv = dv[-1]
         self._omega_ip_p = dth[-1] / dt[-1]

@@ -33,9 +33,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import earth
 from ._validate import as_array, positive
-from .attitude import rotvec_to_dcm, skew
+from .attitude import cross, rodrigues, rotvec_to_dcm, skew
 from .errors import StateLayout
-from .strapdown import NavState, _rodrigues
+from .strapdown import NavState
 
 __all__ = [
     "Linearised",
@@ -71,13 +71,6 @@ def _gyro_blocks(layout: StateLayout) -> list[str]:
     return [b for b in ("dw_p", "dw0_p") if b in layout.names]
 
 
-def _cross3(a: NDArray, b: NDArray) -> NDArray:
-    """Cross product of two (3,) vectors (np.cross is slow for single vectors)."""
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
-
-
 def wrap_angle(a: ArrayLike) -> NDArray[np.float64]:
     """Wrap angles to (-pi, pi]."""
     a = np.asarray(a, dtype=float)
@@ -102,11 +95,11 @@ def inject_error(nav: NavState, dx: ArrayLike, layout: StateLayout) -> NavState:
 
 def correct_state(nav: NavState, dx: NDArray, layout: StateLayout) -> NavState:
     """Remove an estimated error ``dx`` from a computed state (inverse of :func:`inject_error`)."""
-    return NavState._trusted(
+    return NavState.unchecked(
         nav.t,
         nav.r_e - dx[layout["dx_e"]],
         nav.v_e - dx[layout["dv_e"]],
-        _rodrigues(dx[layout["psi_e"]]) @ nav.C_pe,
+        rodrigues(dx[layout["psi_e"]]) @ nav.C_pe,
     )
 
 
@@ -277,7 +270,7 @@ class GnssVelocity(Measurement):
         l_e = nav.C_pe @ self.lever_arm_p
         return (
             nav.v_e
-            + nav.C_pe @ _cross3(omega_ip_p, self.lever_arm_p)
+            + nav.C_pe @ cross(omega_ip_p, self.lever_arm_p)
             - earth.OMEGA_IE_SKEW @ l_e
         )
 
@@ -286,7 +279,7 @@ class GnssVelocity(Measurement):
         l_e = nav.C_pe @ self.lever_arm_p
         H[:, layout["dv_e"]] = _I3
         H[:, layout["psi_e"]] = (
-            skew(nav.C_pe @ _cross3(omega_ip_p, self.lever_arm_p))
+            skew(nav.C_pe @ cross(omega_ip_p, self.lever_arm_p))
             - earth.OMEGA_IE_SKEW @ skew(l_e)
         )
         for block in _gyro_blocks(layout):
@@ -482,7 +475,7 @@ class NonHolonomic(Measurement):
         v_p = nav.C_pe.T @ nav.v_e
         if np.any(self.lever_arm_p):
             w_ep = omega_ip_p - nav.C_pe.T @ earth.OMEGA_IE_E
-            v_p = v_p + _cross3(w_ep, self.lever_arm_p)
+            v_p = v_p + cross(w_ep, self.lever_arm_p)
         return (self.C_vp @ v_p)[1:]
 
     def jacobian(self, nav: NavState, omega_ip_p: NDArray, layout: StateLayout) -> NDArray:

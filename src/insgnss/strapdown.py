@@ -50,6 +50,7 @@ from scipy.spatial.transform import Rotation
 from . import earth
 from ._validate import as_array, increasing_times, warn
 from .attitude import (
+    cross,
     dcm_to_euler,
     dcm_to_quat,
     euler_to_dcm,
@@ -57,6 +58,7 @@ from .attitude import (
     quat_from_rotvec,
     quat_mul,
     quat_rotate,
+    rodrigues,
 )
 
 GravityFn = Callable[[NDArray[np.float64]], NDArray[np.float64]]
@@ -133,7 +135,7 @@ class NavState(_NavGeometry):
         object.__setattr__(self, "C_pe", C)
 
     @classmethod
-    def _trusted(cls, t: float, r_e: NDArray, v_e: NDArray, C_pe: NDArray) -> NavState:
+    def unchecked(cls, t: float, r_e: NDArray, v_e: NDArray, C_pe: NDArray) -> NavState:
         """Construct without validation (internal use on values already checked)."""
         obj = object.__new__(cls)
         object.__setattr__(obj, "t", t)
@@ -188,7 +190,7 @@ class NavSeries(_NavGeometry):
         return len(self.t)
 
     def __getitem__(self, k: int) -> NavState:
-        return NavState._trusted(float(self.t[k]), self.r_e[k], self.v_e[k], self.C_pe[k])
+        return NavState.unchecked(float(self.t[k]), self.r_e[k], self.v_e[k], self.C_pe[k])
 
     @property
     def final(self) -> NavState:
@@ -239,22 +241,6 @@ def _r3(theta: float) -> NDArray:
     return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def _cross(a: NDArray, b: NDArray) -> NDArray:
-    """Cross product of component-first (3, ...) arrays (np.cross is slow on stacks)."""
-    if a.ndim == 1 and b.ndim == 1:
-        return np.array(
-            [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-        )
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    np.multiply(a[1], b[2], out=out[0])
-    out[0] -= a[2] * b[1]
-    np.multiply(a[2], b[0], out=out[1])
-    out[1] -= a[0] * b[2]
-    np.multiply(a[0], b[1], out=out[2])
-    out[2] -= a[1] * b[0]
-    return out
-
-
 def _w_cross(r: NDArray) -> NDArray:
     """omega_ie^e x r for one (3,) vector."""
     return np.array([-_W * r[1], _W * r[0], 0.0])
@@ -264,13 +250,13 @@ def _corrected(
     dtheta: NDArray, dv: NDArray, dtheta_prev: NDArray, dv_prev: NDArray
 ) -> tuple[NDArray, NDArray]:
     """Coning-corrected rotation vector and rotation/sculling-corrected dv, (3, ...)."""
-    phi = dtheta + _cross(dtheta_prev, dtheta) / 12.0
-    th_x_dv = _cross(dtheta, dv)
+    phi = dtheta + cross(dtheta_prev, dtheta) / 12.0
+    th_x_dv = cross(dtheta, dv)
     dvc = (
         dv
         + 0.5 * th_x_dv
-        + _cross(dtheta, th_x_dv) / 6.0
-        + (_cross(dtheta_prev, dv) + _cross(dv_prev, dtheta)) / 12.0
+        + cross(dtheta, th_x_dv) / 6.0
+        + (cross(dtheta_prev, dv) + cross(dv_prev, dtheta)) / 12.0
     )
     return phi, dvc
 
@@ -282,14 +268,15 @@ def _gravity_i(gravitation: GravityFn | None, r_i: NDArray, theta: NDArray) -> N
     so that ``R_3^T g(R_3 r) = g(r)`` and no rotation is needed.
     """
     if gravitation is None:
-        return np.array(earth._gravitation_xyz(r_i[0], r_i[1], r_i[2]))
+        return np.array(earth.gravitation_xyz(r_i[0], r_i[1], r_i[2]))
     c, s = np.cos(theta), np.sin(theta)
     r_e = np.stack([c * r_i[0] + s * r_i[1], -s * r_i[0] + c * r_i[1], r_i[2]], axis=-1)
     g_e = np.asarray(gravitation(r_e), dtype=float)
     return np.array([c * g_e[:, 0] - s * g_e[:, 1], s * g_e[:, 0] + c * g_e[:, 1], g_e[:, 2]])
 
 
-def _resolve_gravitation(gravitation: GravityFn | None) -> GravityFn | None:
+def resolve_gravitation(gravitation: GravityFn | None) -> GravityFn | None:
+    """``None`` for the normal field (the fast symmetric path), else the model itself."""
     return None if gravitation is None or gravitation is earth.gravitation_e else gravitation
 
 
@@ -338,7 +325,7 @@ def step(
     dv = as_array(dv_p, "dv_p", (3,))
     dthp = _ZERO3 if dtheta_prev_p is None else as_array(dtheta_prev_p, "dtheta_prev_p", (3,))
     dvp = _ZERO3 if dv_prev_p is None else as_array(dv_prev_p, "dv_prev_p", (3,))
-    grav = _resolve_gravitation(gravitation)
+    grav = resolve_gravitation(gravitation)
     phi, dvc = _corrected(dth, dv, dthp, dvp)
     r_i = state.r_e
     v_i = state.v_e + _w_cross(state.r_e)
@@ -352,27 +339,13 @@ def step(
     v_i1 = v_i + dv_i + g_i * dt
     r_i1 = r_i + 0.5 * (v_i + v_i1) * dt
     R = _r3(_W * dt)
-    C_pe = R @ (state.C_pe @ _rodrigues(phi))
-    return NavState._trusted(
+    C_pe = R @ (state.C_pe @ rodrigues(phi))
+    return NavState.unchecked(
         float(t_next), R @ r_i1, R @ (v_i1 - _w_cross(r_i1)), C_pe
     )
 
 
 _ZERO3 = np.zeros(3)
-
-
-def _rodrigues(phi: NDArray) -> NDArray:
-    """exp([phi x]) for one rotation vector, with series below 1e-4 rad."""
-    a2 = float(phi @ phi)
-    if a2 < 1e-8:
-        s1 = 1.0 - a2 / 6.0
-        s2 = 0.5 - a2 / 24.0
-    else:
-        a = np.sqrt(a2)
-        s1 = np.sin(a) / a
-        s2 = (1.0 - np.cos(a)) / a2
-    K = np.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]])
-    return np.eye(3) + s1 * K + s2 * (K @ K)
 
 
 _GM_SAFE = 1.1 * earth.GM  # bound on |Gamma| r^3, J2 included with margin
@@ -507,11 +480,11 @@ def integrate(
         raise ValueError(f"Expected `t[0]` > state.t = {state.t!r}, got {t[0]!r}")
     dthp = _ZERO3 if dtheta_prev_p is None else as_array(dtheta_prev_p, "dtheta_prev_p", (3,))
     dvp = _ZERO3 if dv_prev_p is None else as_array(dv_prev_p, "dv_prev_p", (3,))
-    return _integrate(state, t, dth, dv, dthp, dvp, _resolve_gravitation(gravitation),
+    return integrate_unchecked(state, t, dth, dv, dthp, dvp, resolve_gravitation(gravitation),
                       block_seconds)
 
 
-def _integrate(
+def integrate_unchecked(
     state: NavState,
     t: NDArray,
     dth: NDArray,
@@ -521,7 +494,8 @@ def _integrate(
     grav: GravityFn | None,
     block_seconds: float = 20.0,
 ) -> NavSeries:
-    """:func:`integrate` without input checks (for callers that validated already)."""
+    """:func:`integrate` without input checks, for callers that validated already
+    (the filter); ``grav`` as returned by :func:`resolve_gravitation`."""
     n = len(t)
     t_all = np.empty(n + 1)
     t_all[0] = state.t
