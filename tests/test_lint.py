@@ -1,6 +1,9 @@
-"""The code base passes ruff (the configuration in pyproject.toml)."""
+"""The code base passes ruff (the configuration in pyproject.toml).
 
-import shutil
+ruff runs from the environment the tests run in (``python -m ruff``), so it is
+the version the ``test`` extra pins, not whatever ``ruff`` comes first on PATH.
+"""
+
 import subprocess
 import sys
 from pathlib import Path
@@ -9,10 +12,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_ruff_clean():
-    ruff = shutil.which("ruff")
-    cmd = [ruff] if ruff else [sys.executable, "-m", "ruff"]
     out = subprocess.run(
-        [*cmd, "check", "src", "tests", "examples", "benchmarks"],
+        [sys.executable, "-m", "ruff", "check", "src", "tests", "examples", "benchmarks"],
         cwd=ROOT, capture_output=True, text=True, check=False,
     )
     assert out.returncode == 0, out.stdout + out.stderr
