@@ -21,13 +21,14 @@ Conventions (the full page is ``docs/conventions.md``):
 - The gravity-model error is ``dg_e = g(model) - g(true)``, minus the gravity
   disturbance.
 
-Modules: :mod:`~insgnss.earth`, :mod:`~insgnss.attitude`,
-:mod:`~insgnss.strapdown`, :mod:`~insgnss.imu`, :mod:`~insgnss.errors`,
-:mod:`~insgnss.measurements`, :mod:`~insgnss.ekf`, :mod:`~insgnss.smoother`,
-:mod:`~insgnss.align`, :mod:`~insgnss.sim.trajectory`, :mod:`~insgnss.sim.scenarios`,
-:mod:`~insgnss.gnss`, :mod:`~insgnss.gnss.tight`, :mod:`~insgnss.sim.gravity_field`,
-:mod:`~insgnss.workflows.gravimetry`, :mod:`~insgnss.io`, :mod:`~insgnss.workflows.realdata`,
-:mod:`~insgnss.analysis.report`, :mod:`~insgnss.analysis.plots`.
+Layout (``docs/architecture.md``): a flat core, :mod:`~insgnss.earth`,
+:mod:`~insgnss.attitude`, :mod:`~insgnss.imu`, :mod:`~insgnss.mounting`,
+:mod:`~insgnss.strapdown`, :mod:`~insgnss.errors`, :mod:`~insgnss.measurements`,
+:mod:`~insgnss.ekf`, :mod:`~insgnss.smoother`, :mod:`~insgnss.align`; and the
+wings that import it: :mod:`insgnss.gnss` (GPS time, satellites, RINEX,
+single-point positioning, tight coupling), :mod:`insgnss.sim` (synthetic data),
+:mod:`insgnss.io` (file formats, shipped data), :mod:`insgnss.workflows` (the
+real-data pipeline, gravimetry) and :mod:`insgnss.analysis` (scoring, plots).
 """
 
 from ._validate import InsGnssWarning, NumericalWarning
