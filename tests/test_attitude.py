@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from insgnss import attitude as att
 
@@ -16,6 +17,60 @@ def test_skew_is_cross():
     a, b = rng.normal(size=(2, 5, 3))
     np.testing.assert_allclose(att.skew(a) @ b[..., None], np.cross(a, b)[..., None], atol=1e-15)
     np.testing.assert_allclose(att.unskew(att.skew(a)), a, atol=0)
+
+
+def test_cross_in_both_layouts_is_numpys():
+    """Component-first stacks, (n, 3) series and single vectors, broadcast; rounding of
+    products of unit-normal numbers: 1e-15."""
+    rng = np.random.default_rng(5)
+    a, b = rng.normal(size=(2, 50, 3))
+    want = np.cross(a, b)
+    np.testing.assert_allclose(att.cross(a, b, axis=-1), want, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(att.cross(a.T, b.T), want.T, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(att.cross(a[0], b[0]), want[0], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(att.cross(a[0], b, axis=-1), np.cross(a[0], b), rtol=0,
+                               atol=1e-15)
+    np.testing.assert_allclose(att.cross(a.T, b[0]), np.cross(a, b[0]).T, rtol=0, atol=1e-15)
+
+
+def test_rotvec_to_dcm_is_scipys_and_rodrigues_per_vector():
+    """One Rodrigues formula, stacked or per vector, series below 1e-4 rad; against
+    scipy: a few ulp of entries of size 1 on either side, 2e-15."""
+    rng = np.random.default_rng(6)
+    scale = rng.choice([1e-9, 1e-5, 9.9e-5, 1.01e-4, 1e-3, 1.0, 3.0], size=(140, 1))
+    rv = rng.normal(size=(140, 3)) / np.sqrt(3.0) * scale
+    C = att.rotvec_to_dcm(rv)
+    np.testing.assert_allclose(C, Rotation.from_rotvec(rv).as_matrix(), rtol=0, atol=2e-15)
+    np.testing.assert_allclose(C, np.array([att.rodrigues(v) for v in rv]), rtol=0, atol=1e-15)
+    assert att.rotvec_to_dcm(rv[:7].reshape(7, 1, 3)).shape == (7, 1, 3, 3)
+    with pytest.raises(ValueError, match="`rotvec`.*shape"):
+        att.rotvec_to_dcm(np.zeros(4))
+
+
+def test_frame_rotation_z():
+    """R_3(theta) as a matrix, applied in both layouts, inverted, as a quaternion."""
+    rng = np.random.default_rng(7)
+    theta = rng.uniform(-np.pi, np.pi, 20)
+    R = att.FrameRotationZ(theta)
+    c, s = np.cos(theta), np.sin(theta)
+    M = np.zeros((20, 3, 3))
+    M[:, 0, 0] = M[:, 1, 1] = c
+    M[:, 0, 1], M[:, 1, 0], M[:, 2, 2] = s, -s, 1.0
+    np.testing.assert_array_equal(R.as_matrix(), M)
+    v = rng.normal(size=(20, 3))
+    Mv = np.einsum("nij,nj->ni", M, v)
+    np.testing.assert_allclose(R.apply(v, axis=-1), Mv, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(R.apply(v.T), Mv.T, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(R.inverse().apply(Mv, axis=-1), v, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(att.quat_to_dcm(R.as_quat().T), M, rtol=0, atol=1e-15)
+    # a frame turned by +90 deg sees the x axis on its -y axis
+    R90 = att.FrameRotationZ(np.pi / 2)
+    np.testing.assert_allclose(R90.apply(np.array([1.0, 0.0, 0.0])), [0.0, -1.0, 0.0],
+                               rtol=0, atol=1e-16)
+    # one angle on the rows of a matrix: R_3 @ C
+    C = rng.normal(size=(3, 4))
+    np.testing.assert_allclose(R90.apply(C), R90.as_matrix() @ C, rtol=0, atol=1e-15)
+    assert repr(att.FrameRotationZ(0.25)) == "FrameRotationZ(theta=0.25)"
 
 
 def test_round_trips():
@@ -42,6 +97,16 @@ def test_euler_convention_zyx():
     Ry = np.array([[np.cos(p), 0, np.sin(p)], [0, 1, 0], [-np.sin(p), 0, np.cos(p)]])
     Rz = np.array([[np.cos(y), -np.sin(y), 0], [np.sin(y), np.cos(y), 0], [0, 0, 1]])
     np.testing.assert_allclose(att.euler_to_dcm(r, p, y), Rz @ Ry @ Rx, atol=1e-15)
+
+
+def test_euler_to_dcm_is_scipys_zyx():
+    """The closed form against scipy's intrinsic ZYX sequence (yaw, pitch, roll)."""
+    rng = np.random.default_rng(3)
+    e = rng.uniform(-np.pi, np.pi, (200, 3))
+    e[:, 1] /= 2
+    want = Rotation.from_euler("ZYX", e[:, ::-1]).as_matrix()
+    np.testing.assert_allclose(att.euler_to_dcm(e[:, 0], e[:, 1], e[:, 2]), want, rtol=0,
+                               atol=1e-15)
 
 
 def test_euler_ranges_and_values():

@@ -21,7 +21,6 @@ from insgnss.sim.trajectory import (
     NedMotion,
     Segment,
     Trajectory,
-    _dcm_zyx,
     accelerate,
     climb,
     coning_increments,
@@ -134,12 +133,15 @@ def test_rest_reads_gravity_and_earth_rate(yaw_deg, expected_w):
     np.testing.assert_allclose(k.v_e, 0.0, atol=1e-15)
 
 
-def test_closed_form_dcm_is_the_library_convention():
-    rng = np.random.default_rng(3)
-    e = rng.uniform(-np.pi, np.pi, (200, 3))
-    e[:, 1] /= 2
-    C, _ = _dcm_zyx(e)
-    np.testing.assert_allclose(C, euler_to_dcm(e[:, 0], e[:, 1], e[:, 2]), rtol=0, atol=1e-15)
+def test_attitude_is_the_library_convention():
+    """The truth's C_pe is C_ne times the library's ZYX matrix of its roll, pitch, yaw."""
+    traj = Trajectory.from_segments(
+        0.6, -2.0, 300.0, 50.0, 1.0, [cruise(5.0), turn(20.0, 2.0), climb(20.0, 50.0)],
+        vehicle="aircraft", flight_path_rad=0.1, pitch_offset_rad=0.02,
+    )
+    k = traj.kinematics(np.linspace(0.0, 45.0, 200))
+    C_np = euler_to_dcm(k.euler[:, 0], k.euler[:, 1], k.euler[:, 2])
+    np.testing.assert_allclose(k.C_pe, earth.C_ne(k.lat, k.lon) @ C_np, rtol=0, atol=1e-15)
 
 
 def test_initial_state_matches_navstate_from_geodetic():

@@ -1,4 +1,5 @@
-"""Attitude math: skew matrices, rotation vectors, quaternions, roll/pitch/yaw.
+"""Attitude math: cross products, skew matrices, rotation vectors, quaternions,
+roll/pitch/yaw, frame rotations about z. The one home of each in the library.
 
 Rotation matrices are ``C_ab`` mapping b-coordinates to a (``v_a = C_ab @ v_b``).
 Quaternions, where they appear, are scalar-last ``[x, y, z, w]`` (scipy's order)
@@ -6,9 +7,20 @@ and represent the same rotation as the matrix. Roll, pitch, yaw are the ZYX
 Euler angles of the body relative to local NED: ``C_nb = R_z(yaw) R_y(pitch) R_x(roll)``
 (Groves eq. 2.22 transposed; Jekeli eq. 1.87).
 
-scipy's :class:`~scipy.spatial.transform.Rotation` does the conversions; the
-functions here fix the conventions and shapes and add what scipy lacks
-(skew matrices, re-orthonormalisation, batched quaternion products).
+- :func:`cross`, :func:`skew`, :func:`unskew`: the cross product and its matrix;
+- :func:`rotvec_to_dcm` (checked) and :func:`rodrigues` (unchecked): ``exp([phi x])``;
+- :func:`euler_to_dcm`, :func:`dcm_to_euler`, :func:`dcm_to_rotvec`,
+  :func:`dcm_to_quat`, :func:`quat_to_dcm`, :func:`orthonormalize`: conversions
+  (scipy's :class:`~scipy.spatial.transform.Rotation` where it has them, with the
+  conventions and shapes fixed here);
+- :class:`FrameRotationZ`: ``R_3(theta)``, the change of coordinates into a frame
+  turned about z (the Earth's rotation between two epochs);
+- :func:`quat_mul`, :func:`quat_from_rotvec`, :func:`quat_rotate`,
+  :func:`quat_cumprod`: batched quaternion algebra for the strapdown's hot path.
+
+The unchecked kernels (:func:`cross`, :func:`rodrigues`, :class:`FrameRotationZ`
+and the quaternion algebra) take arrays as they are, for callers that validated
+their input already.
 """
 
 from __future__ import annotations
@@ -36,7 +48,13 @@ def skew(v: ArrayLike) -> NDArray[np.float64]:
     >>> skew([1.0, 2.0, 3.0]) @ [0.0, 0.0, 1.0]
     array([ 2., -1.,  0.])
     """
-    v = as_array(v, "v", (-1, 3))
+    return _skew(as_array(v, "v", (-1, 3)))
+
+
+def _skew(v: NDArray) -> NDArray[np.float64]:
+    """:func:`skew` without input checks."""
+    if v.ndim == 1:  # one vector (the hot path of :func:`rodrigues`)
+        return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
     out = np.zeros(v.shape[:-1] + (3, 3))
     out[..., 0, 1] = -v[..., 2]
     out[..., 0, 2] = v[..., 1]
@@ -56,10 +74,101 @@ def unskew(m: ArrayLike) -> NDArray[np.float64]:
     )
 
 
+def cross(a: NDArray, b: NDArray, *, axis: int = 0) -> NDArray:
+    """Cross product ``a x b`` of (3,) vectors or of stacks, without input checks.
+
+    Parameters
+    ----------
+    a, b : ndarray
+        Vectors of shape (3,), or stacks whose components lie along ``axis``
+        (broadcast against each other over the other axes).
+    axis : int
+        The axis of the components: 0 for component-first (3, ...) stacks, the
+        layout of the strapdown's hot path; -1 for (..., 3) series.
+
+    Returns
+    -------
+    ndarray
+        Components along ``axis``, like the inputs.
+
+    Examples
+    --------
+    >>> cross(np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
+    array([0., 0., 1.])
+    >>> cross(np.array([[1.0, 0.0, 0.0]]), np.array([0.0, 1.0, 0.0]), axis=-1)
+    array([[0., 0., 1.]])
+    """
+    if a.ndim == 1 and b.ndim == 1:
+        return np.array(
+            [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+        )
+    if axis != 0:
+        a = np.moveaxis(a, axis, 0) if a.ndim > 1 else a
+        b = np.moveaxis(b, axis, 0) if b.ndim > 1 else b
+    out = np.empty((3,) + np.broadcast_shapes(a.shape[1:], b.shape[1:]))
+    np.multiply(a[1], b[2], out=out[0])
+    out[0] -= a[2] * b[1]
+    np.multiply(a[2], b[0], out=out[1])
+    out[1] -= a[0] * b[2]
+    np.multiply(a[0], b[1], out=out[2])
+    out[2] -= a[1] * b[0]
+    return out if axis == 0 else np.moveaxis(out, 0, axis)
+
+
 def rotvec_to_dcm(rotvec: ArrayLike) -> NDArray[np.float64]:
-    """Rotation matrix ``exp([rotvec x])``, shape (..., 3, 3)."""
-    rv = as_array(rotvec, "rotvec", (-1, 3))
-    return Rotation.from_rotvec(rv.reshape(-1, 3)).as_matrix().reshape(rv.shape[:-1] + (3, 3))
+    """Rotation matrix ``exp([rotvec x])`` of rotation vectors [rad], shape (..., 3, 3).
+
+    Parameters
+    ----------
+    rotvec : array_like, shape (..., 3)
+        Rotation vectors [rad] (axis times angle).
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+        :func:`rodrigues` of the checked input.
+
+    Examples
+    --------
+    >>> np.round(rotvec_to_dcm([0.0, 0.0, np.pi / 2]) @ [1.0, 0.0, 0.0], 12)
+    array([0., 1., 0.])
+    """
+    return rodrigues(as_array(rotvec, "rotvec", (-1, 3)))
+
+
+def rodrigues(phi: NDArray) -> NDArray[np.float64]:
+    """``exp([phi x])`` of rotation vectors [rad], without input checks (hot path).
+
+    Rodrigues' formula ``I + sin(a)/a K + (1 - cos a)/a^2 K^2`` with ``K = [phi x]``
+    and ``a = |phi|``, the coefficients by their Taylor series below 1e-4 rad
+    (truncation error below 1e-24); :func:`rotvec_to_dcm` is the checked version.
+
+    Parameters
+    ----------
+    phi : ndarray, shape (3,) or (..., 3)
+
+    Returns
+    -------
+    ndarray, shape (3, 3) or (..., 3, 3)
+    """
+    K = _skew(phi)
+    if phi.ndim == 1:
+        a2 = float(phi @ phi)
+        if a2 < 1e-8:
+            s1 = 1.0 - a2 / 6.0
+            s2 = 0.5 - a2 / 24.0
+        else:
+            a = np.sqrt(a2)
+            s1 = np.sin(a) / a
+            s2 = (1.0 - np.cos(a)) / a2
+        return np.eye(3) + s1 * K + s2 * (K @ K)
+    a2v = (phi * phi).sum(axis=-1)
+    small = a2v < 1e-8
+    den = np.where(small, 1.0, a2v)
+    av = np.sqrt(den)
+    s1v = np.where(small, 1.0 - a2v / 6.0, np.sin(av) / av)[..., None, None]
+    s2v = np.where(small, 0.5 - a2v / 24.0, (1.0 - np.cos(av)) / den)[..., None, None]
+    return np.eye(3) + s1v * K + s2v * (K @ K)
 
 
 def dcm_to_rotvec(C: ArrayLike) -> NDArray[np.float64]:
@@ -81,7 +190,18 @@ def quat_to_dcm(q: ArrayLike) -> NDArray[np.float64]:
 
 
 def euler_to_dcm(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> NDArray[np.float64]:
-    """``C_nb`` from roll, pitch, yaw [rad] (ZYX: yaw first, then pitch, then roll).
+    """``C_nb = R_z(yaw) R_y(pitch) R_x(roll)`` from roll, pitch, yaw [rad], in closed form.
+
+    ZYX: yaw first, then pitch, then roll (Groves eq. 2.22 transposed).
+
+    Parameters
+    ----------
+    roll, pitch, yaw : array_like
+        Angles [rad], broadcastable to a common shape (...).
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
 
     Examples
     --------
@@ -91,12 +211,20 @@ def euler_to_dcm(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> NDArray[n
     roll, pitch, yaw = np.broadcast_arrays(
         as_array(roll, "roll"), as_array(pitch, "pitch"), as_array(yaw, "yaw")
     )
-    angles = np.stack([yaw, pitch, roll], axis=-1)
-    return (
-        Rotation.from_euler("ZYX", angles.reshape(-1, 3))
-        .as_matrix()
-        .reshape(angles.shape[:-1] + (3, 3))
-    )
+    sr, cr = np.sin(roll), np.cos(roll)
+    sp, cp = np.sin(pitch), np.cos(pitch)
+    sy, cy = np.sin(yaw), np.cos(yaw)
+    C = np.empty(roll.shape + (3, 3))
+    C[..., 0, 0] = cp * cy
+    C[..., 0, 1] = sr * sp * cy - cr * sy
+    C[..., 0, 2] = cr * sp * cy + sr * sy
+    C[..., 1, 0] = cp * sy
+    C[..., 1, 1] = sr * sp * sy + cr * cy
+    C[..., 1, 2] = cr * sp * sy - sr * cy
+    C[..., 2, 0] = -sp
+    C[..., 2, 1] = sr * cp
+    C[..., 2, 2] = cr * cp
+    return C
 
 
 def dcm_to_euler(C_nb: ArrayLike) -> tuple[NDArray[np.float64], ...]:
@@ -122,6 +250,107 @@ def orthonormalize(C: ArrayLike) -> NDArray[np.float64]:
     if np.any(det < 0):
         raise ValueError("Expected `C` to be close to a rotation matrix, got a reflection")
     return out
+
+
+class FrameRotationZ:
+    """``R_3(theta)``: coordinates in a frame turned by ``+theta`` about the z axis.
+
+    ``R_3(theta) = [[cos, sin, 0], [-sin, cos, 0], [0, 0, 1]]`` (Jekeli's
+    notation), the change of coordinates from a frame a to a frame b that is a
+    turned by ``theta`` about their common z axis: ``v_b = R_3(theta) v_a`` (the
+    vector itself seen to turn by ``-theta``). E.g. ECEF at time ``t`` from an
+    inertial frame that coincided with it at ``t_0``:
+    ``theta = omega_ie (t - t_0)``. The sines and cosines are evaluated once, at
+    construction, for every :meth:`apply`; no input checks (hot path).
+
+    Parameters
+    ----------
+    theta : float or ndarray, shape (...)
+        Angle(s) [rad].
+
+    Attributes
+    ----------
+    theta, cos, sin : float or ndarray, shape (...)
+        The angle(s) [rad], their cosines and sines.
+
+    Examples
+    --------
+    >>> R = FrameRotationZ(np.pi / 2)
+    >>> np.round(R.apply(np.array([1.0, 0.0, 0.0])), 12)
+    array([ 0., -1.,  0.])
+    >>> np.round(R.inverse().apply(R.apply(np.array([1.0, 2.0, 3.0]))), 12)
+    array([1., 2., 3.])
+    """
+
+    __slots__ = ("theta", "cos", "sin", "_one")
+
+    def __init__(self, theta: ArrayLike) -> None:
+        self.theta = np.asarray(theta, dtype=np.float64)
+        self.cos = np.cos(self.theta)
+        self.sin = np.sin(self.theta)
+        self._one = self.theta.ndim == 0
+
+    def inverse(self) -> FrameRotationZ:
+        """``R_3(theta)^T = R_3(-theta)`` (no new sines and cosines evaluated)."""
+        out = object.__new__(FrameRotationZ)
+        out.theta, out.cos, out.sin, out._one = -self.theta, self.cos, -self.sin, self._one
+        return out
+
+    def apply(self, v: NDArray, *, axis: int = 0) -> NDArray[np.float64]:
+        """``R_3(theta) v`` for a (3,) vector, a (3, 3) matrix or a stack of vectors.
+
+        Parameters
+        ----------
+        v : ndarray
+            Components along ``axis`` (0: a (3,) vector, the rows of a (3, k)
+            matrix, whose product ``R_3 @ v`` this is, or a component-first
+            (3, ...) stack; -1: a (..., 3) series). The angles broadcast
+            against the other axes.
+        axis : int
+
+        Returns
+        -------
+        ndarray
+            A new array, components along ``axis`` (C-contiguous in that layout).
+        """
+        c, s = self.cos, self.sin
+        if self._one and axis == 0:  # one angle (the step API): no broadcasting
+            return np.array([c * v[0] + s * v[1], c * v[1] - s * v[0], v[2]])
+        vv = np.moveaxis(v, axis, 0) if axis != 0 else v
+        x, y = vv[0], vv[1]
+        shape = np.broadcast_shapes(x.shape, np.shape(c))
+        k = axis % (len(shape) + 1)
+        out = np.empty(shape[:k] + (3,) + shape[k:])
+        oo = np.moveaxis(out, k, 0) if k else out
+        np.multiply(c, x, out=oo[0])
+        oo[0] += s * y
+        np.multiply(c, y, out=oo[1])
+        oo[1] -= s * x
+        oo[2] = vv[2]
+        return out
+
+    def as_matrix(self) -> NDArray[np.float64]:
+        """The matrix ``R_3(theta)``, shape (3, 3) or (..., 3, 3)."""
+        c, s = self.cos, self.sin
+        if self._one:
+            return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+        m = np.zeros(self.theta.shape + (3, 3))
+        m[..., 0, 0] = m[..., 1, 1] = c
+        m[..., 0, 1] = s
+        m[..., 1, 0] = -s
+        m[..., 2, 2] = 1.0
+        return m
+
+    def as_quat(self) -> NDArray[np.float64]:
+        """The quaternion of ``R_3(theta)``, component-first: ``[0, 0, -sin(theta/2),
+        cos(theta/2)]``, shape (4, ...) (the layout of :func:`quat_mul`)."""
+        q = np.zeros((4,) + self.theta.shape)
+        q[2] = -np.sin(0.5 * self.theta)
+        q[3] = np.cos(0.5 * self.theta)
+        return q
+
+    def __repr__(self) -> str:
+        return f"FrameRotationZ(theta={np.array2string(self.theta, precision=6)})"
 
 
 # --- batched quaternion algebra for the strapdown's hot path -------------------------
@@ -180,19 +409,16 @@ def quat_from_rotvec(rv: NDArray) -> NDArray:
 
 
 def quat_rotate(q: NDArray, v: NDArray) -> NDArray:
-    """Rotate component-first vectors ``v`` (3, n) by unit quaternions ``q`` (4, n)."""
-    x, y, z, w = q[0], q[1], q[2], q[3]
-    v0, v1, v2 = v[0], v[1], v[2]
-    t0 = 2.0 * (y * v2 - z * v1)
-    t1 = 2.0 * (z * v0 - x * v2)
-    t2 = 2.0 * (x * v1 - y * v0)
-    return np.array(
-        [
-            v0 + w * t0 + (y * t2 - z * t1),
-            v1 + w * t1 + (z * t0 - x * t2),
-            v2 + w * t2 + (x * t1 - y * t0),
-        ]
-    )
+    """Rotate component-first vectors ``v`` (3, n) by unit quaternions ``q`` (4, n).
+
+    ``v + w t + u x t`` with ``t = 2 u x v``, ``u = q[:3]``, ``w = q[3]``.
+    """
+    u, w = q[:3], q[3]
+    t = cross(u, v)
+    t *= 2.0
+    out = v + w * t
+    out += cross(u, t)
+    return out
 
 
 def quat_cumprod(q: NDArray, block: int | None = None) -> NDArray:
@@ -237,46 +463,3 @@ def quat_cumprod(q: NDArray, block: int | None = None) -> NDArray:
     local[:, :, 1:] = quat_mul(totals[:, None, :-1], local[:, :, 1:])
     out = local.transpose(0, 2, 1).reshape(4, nb * block)
     return out[:, : n] if pad else out
-
-
-def cross(a: NDArray, b: NDArray) -> NDArray:
-    """Cross product ``a x b`` of two (3,) vectors or of component-first (3, ...) stacks.
-
-    Faster than ``np.cross`` for single vectors and for stacks; the one cross
-    product of the library.
-
-    Examples
-    --------
-    >>> cross(np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
-    array([0., 0., 1.])
-    """
-    if a.ndim == 1 and b.ndim == 1:
-        return np.array(
-            [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-        )
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    np.multiply(a[1], b[2], out=out[0])
-    out[0] -= a[2] * b[1]
-    np.multiply(a[2], b[0], out=out[1])
-    out[1] -= a[0] * b[2]
-    np.multiply(a[0], b[1], out=out[2])
-    out[2] -= a[1] * b[0]
-    return out
-
-
-def rodrigues(phi: NDArray) -> NDArray:
-    """``exp([phi x])`` of one (3,) rotation vector, without input checks (hot path).
-
-    Rodrigues' formula, with its series below 1e-4 rad; :func:`rotvec_to_dcm`
-    is the checked, stacked version.
-    """
-    a2 = float(phi @ phi)
-    if a2 < 1e-8:
-        s1 = 1.0 - a2 / 6.0
-        s2 = 0.5 - a2 / 24.0
-    else:
-        a = np.sqrt(a2)
-        s1 = np.sin(a) / a
-        s2 = (1.0 - np.cos(a)) / a2
-    K = np.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]])
-    return np.eye(3) + s1 * K + s2 * (K @ K)

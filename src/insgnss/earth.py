@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._validate import as_array
+from .attitude import skew
 
 # WGS84 defining constants (NIMA TR8350.2, 3rd ed., table 3.1)
 A = 6378137.0  #: semi-major axis [m]
@@ -61,9 +62,7 @@ def _j2n(n: int) -> float:
 _NMAX = 4  # J2 .. J8; J10 = 1.2e-14 contributes below 1.5e-12 m/s^2 (1.5e-7 mGal)
 _JN = {2 * n: _j2n(n) for n in range(1, _NMAX + 1)}
 
-OMEGA_IE_SKEW = np.array(
-    [[0.0, -OMEGA_IE, 0.0], [OMEGA_IE, 0.0, 0.0], [0.0, 0.0, 0.0]]
-)  #: [omega_ie^e x], the skew matrix Omega_ie^e
+OMEGA_IE_SKEW = skew(OMEGA_IE_E)  #: [omega_ie^e x], the skew matrix Omega_ie^e
 
 
 class Geodetic(NamedTuple):

@@ -17,7 +17,8 @@ samples). One interval of the algorithm (Savage 1998, Groves 2013 sec. 5.5 and
 
 carried out in an inertial frame ``i`` that coincides with e at the start of the
 interval (step API) or of the batch (batch API), and mapped back with the exact
-Earth rotation ``C_ei(t) = R_3(omega_ie (t - t_i))``::
+Earth rotation ``C_ei(t) = R_3(omega_ie (t - t_i))``
+(:class:`insgnss.attitude.FrameRotationZ`)::
 
     r_e = C_ei r_i,   v_e = C_ei (v_i - omega_ie x r_i),   C_pe = C_ei C_pi.
 
@@ -45,11 +46,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial.transform import Rotation
 
 from . import earth
-from ._validate import as_array, increasing_times, warn
+from ._validate import as_array, increasing_times, positive, warn
 from .attitude import (
+    FrameRotationZ,
     cross,
     dcm_to_euler,
     dcm_to_quat,
@@ -58,12 +59,14 @@ from .attitude import (
     quat_from_rotvec,
     quat_mul,
     quat_rotate,
+    quat_to_dcm,
     rodrigues,
 )
 
 GravityFn = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 
 _W = earth.OMEGA_IE
+_W_E = earth.OMEGA_IE_E
 
 
 class _NavGeometry:
@@ -161,8 +164,8 @@ class NavState(_NavGeometry):
         Examples
         --------
         >>> s = NavState.from_geodetic(0.0, np.radians(45.0), 0.0, 100.0, yaw=np.radians(90))
-        >>> np.round(np.degrees(s.euler), 9)
-        array([ 0.,  0., 90.])
+        >>> bool(np.allclose(np.degrees(s.euler), [0.0, 0.0, 90.0], rtol=0.0, atol=1e-9))
+        True
         """
         Cne = earth.C_ne(lat, lon)
         r = earth.geodetic_to_ecef(lat, lon, h)
@@ -235,17 +238,6 @@ def _check_radians(w: NDArray, name: str) -> None:
         )
 
 
-def _r3(theta: float) -> NDArray:
-    """Frame rotation R_3(theta) (i -> e for theta = omega (t - t_i)), shape (3, 3)."""
-    c, s = np.cos(theta), np.sin(theta)
-    return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _w_cross(r: NDArray) -> NDArray:
-    """omega_ie^e x r for one (3,) vector."""
-    return np.array([-_W * r[1], _W * r[0], 0.0])
-
-
 def _corrected(
     dtheta: NDArray, dv: NDArray, dtheta_prev: NDArray, dv_prev: NDArray
 ) -> tuple[NDArray, NDArray]:
@@ -261,18 +253,16 @@ def _corrected(
     return phi, dvc
 
 
-def _gravity_i(gravitation: GravityFn | None, r_i: NDArray, theta: NDArray) -> NDArray:
-    """Gravitation at i-frame positions ``r_i`` (3, m), with e = R_3(theta) i; (3, m).
+def _gravity_i(gravitation: GravityFn | None, r_i: NDArray, C_ei: FrameRotationZ) -> NDArray:
+    """Gravitation at i-frame positions ``r_i`` (3, m), with e = ``C_ei`` i; (3, m).
 
     ``gravitation=None`` is the normal field, which is symmetric about the z axis,
     so that ``R_3^T g(R_3 r) = g(r)`` and no rotation is needed.
     """
     if gravitation is None:
         return np.array(earth.gravitation_xyz(r_i[0], r_i[1], r_i[2]))
-    c, s = np.cos(theta), np.sin(theta)
-    r_e = np.stack([c * r_i[0] + s * r_i[1], -s * r_i[0] + c * r_i[1], r_i[2]], axis=-1)
-    g_e = np.asarray(gravitation(r_e), dtype=float)
-    return np.array([c * g_e[:, 0] - s * g_e[:, 1], s * g_e[:, 0] + c * g_e[:, 1], g_e[:, 2]])
+    g_e = np.asarray(gravitation(C_ei.apply(r_i.T, axis=-1)), dtype=float)
+    return C_ei.inverse().apply(g_e.T)
 
 
 def resolve_gravitation(gravitation: GravityFn | None) -> GravityFn | None:
@@ -328,20 +318,22 @@ def step(
     grav = resolve_gravitation(gravitation)
     phi, dvc = _corrected(dth, dv, dthp, dvp)
     r_i = state.r_e
-    v_i = state.v_e + _w_cross(state.r_e)
+    v_i = state.v_e + cross(_W_E, state.r_e)
     dv_i = state.C_pe @ dvc
     # implicit midpoint r_mid = r + v dt/2 + (dv_i + g(r_mid) dt) dt/8: two fixed-point
     # passes leave an error ~ Gamma^2 dt^4 |r_mid| / 64, below 1e-20 m/s^2
     r_mid0 = r_i + v_i * (0.5 * dt) + dv_i * (dt / 8.0)
-    th_mid = np.array([0.5 * _W * dt])
-    g_i = _gravity_i(grav, r_mid0[:, None], th_mid)[:, 0]
-    g_i = _gravity_i(grav, (r_mid0 + g_i * (dt * dt / 8.0))[:, None], th_mid)[:, 0]
+    C_ei_mid = FrameRotationZ(0.5 * _W * dt)
+    g_i = _gravity_i(grav, r_mid0[:, None], C_ei_mid)[:, 0]
+    g_i = _gravity_i(grav, (r_mid0 + g_i * (dt * dt / 8.0))[:, None], C_ei_mid)[:, 0]
     v_i1 = v_i + dv_i + g_i * dt
     r_i1 = r_i + 0.5 * (v_i + v_i1) * dt
-    R = _r3(_W * dt)
-    C_pe = R @ (state.C_pe @ rodrigues(phi))
+    C_ei = FrameRotationZ(_W * dt).as_matrix()
     return NavState.unchecked(
-        float(t_next), R @ r_i1, R @ (v_i1 - _w_cross(r_i1)), C_pe
+        float(t_next),
+        C_ei @ r_i1,
+        C_ei @ (v_i1 - cross(_W_E, r_i1)),
+        C_ei @ (state.C_pe @ rodrigues(phi)),
     )
 
 
@@ -350,6 +342,9 @@ _ZERO3 = np.zeros(3)
 
 _GM_SAFE = 1.1 * earth.GM  # bound on |Gamma| r^3, J2 included with margin
 _G_TOL = 1e-12  # m/s^2: gravitation fixed-point tolerance (1e-7 mGal; <1e-5 m in 1 h)
+#: |c| <= sqrt(3) max_i |c_i| for c in R^3: the largest per-sample component of a
+#: change of the gravitation, times this, bounds the norm of that change
+_NORM_PER_MAX_COMPONENT = np.sqrt(3.0)
 
 
 def _point_mass_gradient(r: NDArray) -> NDArray:
@@ -364,17 +359,18 @@ def _picard_block(
     v0: NDArray,
     dv_i: NDArray,
     dt: NDArray,
-    theta_mid: NDArray,
+    C_ei_mid: FrameRotationZ,
     g_ref: NDArray,
     r_ref: NDArray,
-    theta_ref: float,
+    C_ei_ref: FrameRotationZ,
 ) -> tuple[NDArray, NDArray, NDArray, NDArray, int]:
     """Velocity and position recurrences of one block, a fixed point in the gravitation.
 
-    Arrays are (3, m). The recurrences are linear in the gravitation ``g``, so
+    Arrays are (3, m); ``C_ei_mid`` turns i into e at the m interval midpoints. The
+    recurrences are linear in the gravitation ``g``, so
     ``v = V0 + Vg(g)`` and ``r = R0 + Rg(g)``, where ``V0, R0`` (no gravitation)
     are computed once. The first guess of ``g`` is made in e, where the field does
-    not move: ``g_ref`` (at ``r_ref``, both i-frame at angle ``theta_ref``) turned
+    not move: ``g_ref`` (at ``r_ref``, both i-frame, e = ``C_ei_ref`` i there) turned
     with the Earth, plus the point-mass gradient times the displacement from
     ``r_ref`` in e (in i the Earth rotation alone carries a point 7 km in 20 s,
     too far for a linearisation there); then ``g <- gbar(r_mid(g))``
@@ -402,23 +398,19 @@ def _picard_block(
     T = float(dt.sum())
     kappa = _GM_SAFE / float(r0 @ r0) ** 1.5 * T * T
     # first guess, in e: g_ref turned with the Earth, then linearised about r_ref
-    c, s = np.cos(theta_mid), np.sin(theta_mid)
-    cr, sr = np.cos(theta_ref), np.sin(theta_ref)
-    g_ref_e = np.array([cr * g_ref[0] + sr * g_ref[1], -sr * g_ref[0] + cr * g_ref[1], g_ref[2]])
-    r_ref_e = np.array([cr * r_ref[0] + sr * r_ref[1], -sr * r_ref[0] + cr * r_ref[1], r_ref[2]])
-
-    def to_i(v_e: NDArray) -> NDArray:  # R_3(theta)^T v, per sample
-        return np.array([c * v_e[0] - s * v_e[1], s * v_e[0] + c * v_e[1],
-                         np.broadcast_to(v_e[2], c.shape)])
-
-    _, _, r_mid = gravity_part(to_i(g_ref_e[:, None]))
-    r_mid_e = np.array([c * r_mid[0] + s * r_mid[1], -s * r_mid[0] + c * r_mid[1], r_mid[2]])
-    g = to_i(g_ref_e[:, None] + _point_mass_gradient(r_ref_e) @ (r_mid_e - r_ref_e[:, None]))
+    g_ref_e = C_ei_ref.apply(g_ref)
+    r_ref_e = C_ei_ref.apply(r_ref)
+    C_ie_mid = C_ei_mid.inverse()
+    _, _, r_mid = gravity_part(C_ie_mid.apply(g_ref_e[:, None]))
+    r_mid_e = C_ei_mid.apply(r_mid)
+    g = C_ie_mid.apply(
+        g_ref_e[:, None] + _point_mass_gradient(r_ref_e) @ (r_mid_e - r_ref_e[:, None])
+    )
     iters = -1
     for it in range(1, 31):
         _, _, r_mid = gravity_part(g)
-        g_new = _gravity_i(gravitation, r_mid, theta_mid)
-        change = float(np.abs(g_new - g).max()) * 1.7320508075688772
+        g_new = _gravity_i(gravitation, r_mid, C_ei_mid)
+        change = float(np.abs(g_new - g).max()) * _NORM_PER_MAX_COMPONENT
         g = g_new
         if kappa * change <= _G_TOL:
             iters = it
@@ -454,11 +446,12 @@ def integrate(
     gravitation : callable, optional
         As in :func:`step`.
     block_seconds : float
-        Length of the blocks of the fixed-point iteration [s]. The contraction
-        per iteration is about ``GM/r^3 T^2`` (6e-4 for 20 s); with the
-        linearised first guess a block converges in two or three evaluations.
-        20 s is the fastest on the benchmark (10 s: 15 % slower, more Python
-        steps; 60 s: more iterations).
+        Length ``T`` of the blocks of the fixed-point iteration on the
+        gravitation [s], > 0. The iteration contracts by about ``GM/r^3 T^2``
+        per pass (6e-4 for 20 s), so longer blocks need more passes and shorter
+        ones more Python steps (``docs/strapdown.md`` has the timings). A block
+        that does not converge in 30 passes issues an
+        :class:`insgnss.NumericalWarning`.
 
     Returns
     -------
@@ -480,8 +473,9 @@ def integrate(
         raise ValueError(f"Expected `t[0]` > state.t = {state.t!r}, got {t[0]!r}")
     dthp = _ZERO3 if dtheta_prev_p is None else as_array(dtheta_prev_p, "dtheta_prev_p", (3,))
     dvp = _ZERO3 if dv_prev_p is None else as_array(dv_prev_p, "dv_prev_p", (3,))
+    positive(block_seconds, "block_seconds")
     return integrate_unchecked(state, t, dth, dv, dthp, dvp, resolve_gravitation(gravitation),
-                      block_seconds)
+                               float(block_seconds))
 
 
 def integrate_unchecked(
@@ -525,19 +519,19 @@ def integrate_unchecked(
     r_i = np.empty((3, n + 1))
     v_i = np.empty((3, n + 1))
     r_i[:, 0] = state.r_e
-    v_i[:, 0] = state.v_e + _w_cross(state.r_e)
+    v_i[:, 0] = state.v_e + cross(_W_E, state.r_e)
     r_ref = r_i[:, 0].copy()
-    g_ref = _gravity_i(grav, r_ref[:, None], theta[:1])[:, 0]
-    theta_ref = float(theta[0])
+    C_ei_ref = FrameRotationZ(theta[0])
+    g_ref = _gravity_i(grav, r_ref[:, None], C_ei_ref)[:, 0]
     edges = np.searchsorted(t_all, np.arange(t_all[0], t_all[-1], block_seconds)[1:], "right")
     edges = np.unique(np.concatenate([[0], edges - 1, [n]]))
     for start, stop in zip(edges[:-1], edges[1:], strict=True):
         sl = slice(start, stop)
         r_b, v_b, g_ref, r_ref, iters = _picard_block(
-            grav, r_i[:, start], v_i[:, start], dv_i[:, sl], dt[sl], theta_mid[sl],
-            g_ref, r_ref, theta_ref,
+            grav, r_i[:, start], v_i[:, start], dv_i[:, sl], dt[sl],
+            FrameRotationZ(theta_mid[sl]), g_ref, r_ref, C_ei_ref,
         )
-        theta_ref = float(theta_mid[stop - 1])
+        C_ei_ref = FrameRotationZ(theta_mid[stop - 1])
         if iters < 0:
             warn(
                 f"strapdown.integrate: gravitation fixed point did not converge in the block "
@@ -546,26 +540,11 @@ def integrate_unchecked(
         r_i[:, start + 1 : stop + 1] = r_b
         v_i[:, start + 1 : stop + 1] = v_b
 
-    # back to e: r_e = R3 r_i, v_e = R3 (v_i - w x r_i), q_pe = q(R3) * q_pi
-    c, s = np.cos(theta), np.sin(theta)
-    r_e = np.empty((n + 1, 3))
-    v_e = np.empty((n + 1, 3))
-    r_e[:, 0] = c * r_i[0] + s * r_i[1]
-    r_e[:, 1] = -s * r_i[0] + c * r_i[1]
-    r_e[:, 2] = r_i[2]
-    vx = v_i[0] + _W * r_i[1]
-    vy = v_i[1] - _W * r_i[0]
-    v_e[:, 0] = c * vx + s * vy
-    v_e[:, 1] = -s * vx + c * vy
-    v_e[:, 2] = v_i[2]
-    qe = np.zeros((4, n + 1))
-    qe[2] = -np.sin(0.5 * theta)
-    qe[3] = np.cos(0.5 * theta)
-    C_pe = _quat_to_dcm(quat_mul(qe, q))
+    # back to e: r_e = C_ei r_i, v_e = C_ei (v_i - w x r_i), q_pe = q(C_ei) * q_pi
+    C_ei = FrameRotationZ(theta)
+    v_i -= cross(_W_E, r_i)
+    r_e = C_ei.apply(r_i.T, axis=-1)
+    v_e = C_ei.apply(v_i.T, axis=-1)
+    C_pe = quat_to_dcm(quat_mul(C_ei.as_quat(), q).T)
     C_pe[0] = state.C_pe
     return NavSeries(t_all, r_e, v_e, C_pe)
-
-
-def _quat_to_dcm(q: NDArray) -> NDArray:
-    """Rotation matrices of unit component-first quaternions, (4, n) -> (n, 3, 3)."""
-    return Rotation.from_quat(q.T).as_matrix()

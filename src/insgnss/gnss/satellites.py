@@ -2,18 +2,21 @@
 
 Broadcast-ephemeris satellite positions, velocities and clock corrections
 (IS-GPS-200, section 20.3.3.3.3 and table 20-IV), the light-time and
-Earth-rotation (Sagnac) corrected receiver-satellite geometry, the pseudorange
-and range-rate measurement models a tightly coupled filter linearises, a
-nominal GPS-like constellation for simulation, and small self-contained readers
-for RINEX 3.0x GPS navigation and observation files.
+Earth-rotation (Sagnac) corrected receiver-satellite geometry, and the
+pseudorange and range-rate measurement models a tightly coupled filter
+linearises. The nominal constellation of the simulator is
+:func:`insgnss.sim.gnss.nominal_constellation`; RINEX files are read by
+:mod:`insgnss.gnss.rinex`.
 
 Conventions
 -----------
-* Times are GPS system time in seconds of the GPS week ("tow", [0, 604800)).
-  Every difference to ``toe`` / ``toc`` is reduced to [-302400, 302400] s, which
-  is the week-crossover rule of IS-GPS-200 20.3.3.3.3.1; continuous GPS seconds
-  (``week * 604800 + tow``) work too, but cost precision (a float64 near 1.4e9 s
-  resolves 2.4e-7 s, i.e. ~1 mm of satellite motion), so prefer the tow.
+* Times are GPS system time in seconds of the GPS week ("tow", [0,
+  :data:`~insgnss.gnss.time.SECONDS_PER_WEEK`)). Every difference to ``toe`` /
+  ``toc`` is reduced to half a week either side
+  (:func:`insgnss.gnss.time.week_difference`, the week-crossover rule of
+  IS-GPS-200 20.3.3.3.3.1); continuous GPS seconds
+  (:func:`insgnss.gnss.time.gps_time`) work too, but cost precision (a float64
+  near 1.4e9 s resolves 2.4e-7 s, i.e. ~1 mm of satellite motion), so prefer the tow.
 * The orbit is computed with the GPS control-segment constants of IS-GPS-200,
   ``MU_GPS = 3.986005e14 m^3/s^2`` and ``OMEGA_E_DOT_GPS = 7.2921151467e-5
   rad/s``, not WGS84's ``earth.GM`` (3.986004418e14) and ``earth.OMEGA_IE``:
@@ -38,8 +41,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_array
+from ..attitude import FrameRotationZ, cross
 from ..earth import C_ne, ecef_to_geodetic
-from .time import SECONDS_PER_WEEK
+from .time import SECONDS_PER_WEEK, week_difference
 
 __all__ = [
     "C_LIGHT",
@@ -78,6 +82,9 @@ L1_HZ = 1575.42e6  #: GPS L1 carrier frequency [Hz]
 
 
 L1_WAVELENGTH = C_LIGHT / L1_HZ  #: GPS L1 wavelength [m]
+
+
+_OMEGA_E_GPS_E = np.array([0.0, 0.0, OMEGA_E_DOT_GPS])  # the Earth rotation vector of IS-GPS-200
 
 
 @dataclass(frozen=True)
@@ -173,7 +180,8 @@ class Ephemeris:
             v = getattr(self, name)
             if not 0.0 <= v < SECONDS_PER_WEEK:
                 raise ValueError(
-                    f"Expected Ephemeris `{name}` in [0, 604800) s of week, got {v!r}"
+                    f"Expected Ephemeris `{name}` in [0, {SECONDS_PER_WEEK:.0f}) s of week, "
+                    f"got {v!r}"
                 )
         if self.sqrtA <= 0.0:
             raise ValueError(f"Expected Ephemeris `sqrtA` to be positive, got {self.sqrtA!r}")
@@ -241,11 +249,6 @@ def as_ephemeris_table(ephemerides: EphemerisLike) -> EphemerisTable:
     return EphemerisTable.from_records(ephemerides)
 
 
-def _wrap_week(dt: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Reduce a time difference to [-302400, 302400] s (IS-GPS-200 week crossover)."""
-    return dt - SECONDS_PER_WEEK * np.round(dt / SECONDS_PER_WEEK)
-
-
 def _as_prn(prn: ArrayLike, name: str = "prn") -> NDArray[np.int64]:
     arr = np.asarray(prn)
     if arr.dtype.kind not in "iuf" or (
@@ -268,7 +271,7 @@ def _select(
         if cand.size == 0:
             raise ValueError(f"No ephemeris for PRN {int(p)} (G{int(p):02d}) in `ephemerides`")
         mask = prn == p
-        age = np.abs(_wrap_week(t[mask][:, None] - table.fields["toe"][cand][None, :]))
+        age = np.abs(week_difference(t[mask][:, None] - table.fields["toe"][cand][None, :]))
         best = np.argmin(age, axis=1)
         if max_age_s is not None:
             worst = age[np.arange(best.size), best].max()
@@ -324,7 +327,7 @@ def _states(
     sqrtA, e = f["sqrtA"], f["e"]
     A = sqrtA * sqrtA
     n = np.sqrt(MU_GPS / A**3) + f["delta_n"]
-    tk = _wrap_week(t - f["toe"])
+    tk = week_difference(t - f["toe"])
     E = _kepler(f["M0"] + n * tk, e)
     sE, cE = np.sin(E), np.cos(E)
     den = 1.0 - e * cE
@@ -356,7 +359,7 @@ def _states(
     vx = xpdot * cO - w * sO - y * Om_dot
     vy = xpdot * sO + w * cO + x * Om_dot
     vz = ypdot * si + yp * ci * incdot
-    dtc = _wrap_week(t - f["toc"])
+    dtc = week_difference(t - f["toc"])
     rel = F_REL * e * sqrtA * sE
     bias = f["af0"] + f["af1"] * dtc + f["af2"] * dtc * dtc + rel
     if apply_tgd:
@@ -416,6 +419,7 @@ def satellite_states(
 
     Examples
     --------
+    >>> from insgnss.sim.gnss import nominal_constellation
     >>> ephs = nominal_constellation(week=2300, toe=345600.0)
     >>> s = satellite_states(ephs, [1, 2], 345600.0)
     >>> s.r_e.shape
@@ -430,16 +434,6 @@ def satellite_states(
     idx = _select(table, prn_b, t_b, max_age_s)
     f = {k: v[idx] for k, v in table.fields.items()}
     return _states(f, t_b, apply_tgd)
-
-
-def _rot_z(r: NDArray[np.float64], theta: NDArray[np.float64]) -> NDArray[np.float64]:
-    """R3(theta) r: coordinates in a frame rotated by +theta about z."""
-    c, s = np.cos(theta), np.sin(theta)
-    out = np.empty_like(r)
-    out[..., 0] = c * r[..., 0] + s * r[..., 1]
-    out[..., 1] = -s * r[..., 0] + c * r[..., 1]
-    out[..., 2] = r[..., 2]
-    return out
 
 
 def _check_receiver(r_rx_e: ArrayLike) -> NDArray[np.float64]:
@@ -551,6 +545,15 @@ class Geometry:
     visible: NDArray[np.bool_]
     elevation_mask: float
 
+    @property
+    def v_sat_inertial_e(self) -> NDArray[np.float64]:
+        """Satellite velocity relative to inertial space, ECEF axes of t_rx [m/s].
+
+        ``v_sat_e + OMEGA_E x r_sat_e`` with the Earth rotation of IS-GPS-200,
+        shape (..., m, 3): the velocity that sets the rate of the light time.
+        """
+        return self.v_sat_e + cross(_OMEGA_E_GPS_E, self.r_sat_e, axis=-1)
+
 
 def signal_geometry(
     r_rx_e: ArrayLike,
@@ -597,6 +600,7 @@ def signal_geometry(
     Examples
     --------
     >>> from insgnss.earth import geodetic_to_ecef
+    >>> from insgnss.sim.gnss import nominal_constellation
     >>> ephs = nominal_constellation(week=2300, toe=345600.0)
     >>> r_rx = geodetic_to_ecef(np.radians(48.0), np.radians(11.0), 500.0)
     >>> g = signal_geometry(r_rx, 346000.0, ephs, range(1, 25))
@@ -632,16 +636,16 @@ def signal_geometry(
     tau = np.full(shape, 0.075)
     for _ in range(10):
         st = _states(f, t_m - tau, apply_tgd)
-        r_rot = _rot_z(st.r_e, OMEGA_E_DOT_GPS * tau)
+        r_rot = FrameRotationZ(OMEGA_E_DOT_GPS * tau).apply(st.r_e, axis=-1)
         tau_new = np.linalg.norm(r_rot - r_rx_m, axis=-1) / C_LIGHT
         done = np.all(np.abs(tau_new - tau) < 1e-14)
         tau = tau_new
         if done:
             break
     st = _states(f, t_m - tau, apply_tgd)
-    theta = OMEGA_E_DOT_GPS * tau
-    r_sat = _rot_z(st.r_e, theta)
-    v_sat = _rot_z(st.v_e, theta)
+    C_rx_tx = FrameRotationZ(OMEGA_E_DOT_GPS * tau)  # ECEF at transmission -> at reception
+    r_sat = C_rx_tx.apply(st.r_e, axis=-1)
+    v_sat = C_rx_tx.apply(st.v_e, axis=-1)
     d = r_sat - r_rx_m
     rng = np.linalg.norm(d, axis=-1)
     el, az = elevation_azimuth(r_rx_m, r_sat)
@@ -737,10 +741,6 @@ def range_rate_model(
     d = as_array(clock_drift_mps, "clock_drift_mps")
     los = geometry.r_sat_e - r_rx[..., None, :]
     u = los / np.linalg.norm(los, axis=-1, keepdims=True)
-    r_s, v_s = geometry.r_sat_e, geometry.v_sat_e
-    v_inertial = v_s.copy()
-    v_inertial[..., 0] -= OMEGA_E_DOT_GPS * r_s[..., 1]
-    v_inertial[..., 1] += OMEGA_E_DOT_GPS * r_s[..., 0]
-    num = np.sum(u * (v_s - v_rx[..., None, :]), axis=-1)
-    g = num / (1.0 + np.sum(u * v_inertial, axis=-1) / C_LIGHT)
+    num = np.sum(u * (geometry.v_sat_e - v_rx[..., None, :]), axis=-1)
+    g = num / (1.0 + np.sum(u * geometry.v_sat_inertial_e, axis=-1) / C_LIGHT)
     return g + d[..., None] - C_LIGHT * geometry.clock_drift_s_per_s * (1.0 - g / C_LIGHT)

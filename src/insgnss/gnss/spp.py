@@ -20,7 +20,6 @@ from ..measurements import GnssPosition, GnssVelocity, Measurement
 from .observables import GnssObservables, usable_columns
 from .satellites import (
     C_LIGHT,
-    OMEGA_E_DOT_GPS,
     EphemerisLike,
     Geometry,
     as_ephemeris_table,
@@ -202,14 +201,10 @@ def single_point(
         pdop = np.sqrt(np.trace(np.linalg.inv(N0)[:, :3, :3], axis1=1, axis2=2))
         # velocity and drift: linear in (v, d) at the position solution
         u = d / rho[..., None]
-        r_s, v_s = geo.r_sat_e, geo.v_sat_e
-        q = v_s.copy()
-        q[..., 0] -= OMEGA_E_DOT_GPS * r_s[..., 1]
-        q[..., 1] += OMEGA_E_DOT_GPS * r_s[..., 0]
-        k = 1.0 + np.sum(u * q, axis=-1) / C_LIGHT
+        k = 1.0 + np.sum(u * geo.v_sat_inertial_e, axis=-1) / C_LIGHT
         s = C_LIGHT * geo.clock_drift_s_per_s
         f = 1.0 + s / C_LIGHT
-        y_v = np.where(w_rr > 0, rr0 - (f * np.sum(u * v_s, axis=-1) / k - s), 0.0)
+        y_v = np.where(w_rr > 0, rr0 - (f * np.sum(u * geo.v_sat_e, axis=-1) / k - s), 0.0)
         Gv = np.concatenate([-(f / k)[..., None] * u, np.ones(k.shape + (1,))], axis=-1)
         xv, cov_v4 = _batched_wls(Gv, w_rr, y_v, valid_v)
         v, dclk = xv[:, :3], xv[:, 3]

@@ -1,8 +1,10 @@
 """GPS time: the week, the epoch, and conversions between calendar, week/TOW and seconds.
 
 Every continuous time of the library's readers is **GPS seconds since the GPS
-epoch, 1980-01-06 00:00:00 GPST, without leap seconds**: ``t = week * 604800 + tow``.
-Around 2025 that is about 1.44e9 s, which float64 resolves to 2.4e-7 s.
+epoch, 1980-01-06 00:00:00 GPST, without leap seconds**:
+``t = week * SECONDS_PER_WEEK + tow`` (:func:`gps_time`). Around 2025 that is
+about 1.44e9 s, which float64 resolves to 2.4e-7 s. The one home of the GPS time
+constants and conversions of the library.
 """
 
 from __future__ import annotations
@@ -16,19 +18,18 @@ from .._validate import as_array
 
 __all__ = [
     "SECONDS_PER_WEEK",
-    "HALF_WEEK",
     "GPS_EPOCH",
     "gps_week_tow",
     "gps_time",
+    "week_difference",
 ]
 
 
+#: Seconds in a GPS week [s]; a float, as every time it is combined with.
 SECONDS_PER_WEEK = 604800.0
 
 
-HALF_WEEK = 302400.0
-
-
+#: Day 0 of GPS time (00:00:00 GPST, the start of week 0).
 GPS_EPOCH = _dt.date(1980, 1, 6)
 
 
@@ -60,7 +61,7 @@ def gps_time(week: ArrayLike, tow: ArrayLike) -> NDArray[np.float64]:
     Returns
     -------
     ndarray
-        ``week * 604800 + tow`` [s].
+        ``week * SECONDS_PER_WEEK + tow`` [s].
 
     Examples
     --------
@@ -68,3 +69,18 @@ def gps_time(week: ArrayLike, tow: ArrayLike) -> NDArray[np.float64]:
     1436038458.499
     """
     return as_array(week, "week") * SECONDS_PER_WEEK + as_array(tow, "tow")
+
+
+def week_difference(dt: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A difference of times of week reduced to half a week either side [s].
+
+    ``dt - SECONDS_PER_WEEK * round(dt / SECONDS_PER_WEEK)``, in
+    [-302400, 302400] s: the week-crossover rule of IS-GPS-200 20.3.3.3.3.1 for
+    ``t - toe`` and ``t - toc``. No input checks (the ephemeris hot path).
+
+    Examples
+    --------
+    >>> week_difference(np.array([3600.0 - 603000.0]))  # 1 h into the week, toe 1.5 h before
+    array([5400.])
+    """
+    return dt - SECONDS_PER_WEEK * np.round(dt / SECONDS_PER_WEEK)

@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_array, increasing_times, readonly
-from ..gnss.time import SECONDS_PER_WEEK
+from ..gnss.time import gps_time
 from ._text import PathLike, is_float, line_error, read_lines
 
 __all__ = [
@@ -543,7 +543,7 @@ def read_rtklibexplorer_imu(
     if np.any(week != np.round(week)) or np.any(week < 0):
         r = int(np.argmax((week != np.round(week)) | (week < 0)))
         raise line_error(name, int(linenos[r]), f"gps_week {float(week[r])!r} is not a week number")
-    t = week * SECONDS_PER_WEEK + data[:, cols.index("gps_tow_s")]
+    t = gps_time(week, data[:, cols.index("gps_tow_s")])
     vals = np.column_stack([data[:, cols.index(c)] for c in _DRIVE_IMU_COLS[2:]])
     keep, hyg = _clean_imu(
         name, t, vals, linenos, n_rows=len(t) + n_cut, n_cut=n_cut, repeated=repeated,

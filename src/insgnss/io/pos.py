@@ -13,7 +13,6 @@ RTKLIB writes the off-diagonal entries as *signed square roots*
 
 from __future__ import annotations
 
-import datetime as _dt
 import math
 import re
 from dataclasses import dataclass
@@ -24,7 +23,7 @@ from numpy.typing import NDArray
 
 from .._validate import as_array, readonly
 from ..earth import C_ne, ecef_to_geodetic, geodetic_to_ecef
-from ..gnss.time import GPS_EPOCH, SECONDS_PER_WEEK
+from ..gnss.time import GPS_EPOCH, SECONDS_PER_WEEK, gps_time, gps_week_tow
 from ._text import PathLike, is_float, line_error, read_lines
 
 __all__ = [
@@ -254,30 +253,29 @@ def _parse_pos_header(name: str, lineno: int, tokens: list[str]) -> tuple[str, l
 
 
 def _parse_pos_time(name: str, lineno: int, a: str, b: str) -> tuple[int, float]:
-    """Return (days since the GPS epoch, seconds of day), or (week * 7, tow) for ``week tow``."""
+    """GPS week and time of week [s] of a ``YYYY/MM/DD HH:MM:SS.sss`` or ``week tow`` stamp."""
     try:
         if "/" in a:
             y, mo, d = (int(x) for x in a.split("/"))
             hh, mm, ss = b.split(":")
-            days = (_dt.date(y, mo, d) - GPS_EPOCH).days
-            sod = int(hh) * 3600 + int(mm) * 60 + float(ss)
-            if not (0 <= int(hh) < 24 and 0 <= int(mm) < 60 and 0.0 <= float(ss) < 61.0):
+            hour, minute, second = int(hh), int(mm), float(ss)
+            if not (0 <= hour < 24 and 0 <= minute < 60 and 0.0 <= second < 61.0):
                 raise ValueError("out of range")
+            week, tow = gps_week_tow(y, mo, d, hour, minute, second)
         else:
             week, tow = int(a), float(b)
             if week < 0 or not (0.0 <= tow < SECONDS_PER_WEEK):
                 raise ValueError("out of range")
-            return week * 7, tow
     except ValueError:
         raise line_error(
             name, lineno,
             f"time stamp {a + ' ' + b!r} is not 'YYYY/MM/DD HH:MM:SS.sss' nor 'week tow'",
         ) from None
-    if days < 0:
+    if week < 0:
         raise line_error(
-            name, lineno, f"time stamp {a + ' ' + b!r} is before the GPS epoch 1980-01-06"
+            name, lineno, f"time stamp {a + ' ' + b!r} is before the GPS epoch {GPS_EPOCH}"
         )
-    return days, sod
+    return week, tow
 
 
 def _signed_cov(sd: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -363,7 +361,7 @@ def read_pos(
     variant = ""
     stated_datum: str | None = None
     rows: list[list[float]] = []
-    days_sod: list[tuple[int, float]] = []
+    week_tow: list[tuple[int, float]] = []
     linenos: list[int] = []
     first_content = True
     for lineno, line in enumerate(lines, start=1):
@@ -394,7 +392,7 @@ def read_pos(
                 f"expected {2 + len(header_keys)} fields (time and {len(header_keys)} columns), "
                 f"got {len(tokens)}: the line is truncated or malformed",
             )
-        days_sod.append(_parse_pos_time(name, lineno, tokens[0], tokens[1]))
+        week_tow.append(_parse_pos_time(name, lineno, tokens[0], tokens[1]))
         try:
             values = [float(x) for x in tokens[2:]]
         except ValueError:
@@ -413,9 +411,9 @@ def read_pos(
 
     data = np.array(rows)
     col = {k: data[:, i] for i, k in enumerate(header_keys)}
-    days = np.array([d for d, _ in days_sod], dtype=np.int64)
-    sod = np.array([x for _, x in days_sod])
-    t_gps = days * 86400.0 + sod
+    week = np.array([w for w, _ in week_tow], dtype=np.int64)
+    tow = np.array([x for _, x in week_tow])
+    t_gps = gps_time(week, tow)
     d = np.diff(t_gps)
     if np.any(d <= 0):
         k = int(np.argmax(d <= 0)) + 1
@@ -425,8 +423,6 @@ def read_pos(
             f"time {t_gps[k]:.3f} s {word} the previous epoch's {t_gps[k - 1]:.3f} s "
             f"(line {linenos[k - 1]})",
         )
-    week = days // 7
-    tow = (days - week * 7) * 86400.0 + sod
 
     for key, label in (("q", "Q"), ("ns", "ns")):
         v = col[key]

@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .. import earth
 from .._validate import as_array, increasing_times, positive
+from ..attitude import cross
 from ..earth import J2 as _J2
 from ..earth import A as _A_WGS84
 from ..gnss.observables import GnssObservables, sigma_from_cn0, sigma_from_elevation
@@ -105,8 +106,8 @@ def antenna_kinematics(
     r = k.r_e + l_e
     v = (
         k.v_e
-        + np.einsum("nij,nj->ni", k.C_pe, np.cross(k.omega_ip_p, lever))
-        - np.cross(earth.OMEGA_IE_E, l_e)
+        + np.einsum("nij,nj->ni", k.C_pe, cross(k.omega_ip_p, lever, axis=-1))
+        - cross(earth.OMEGA_IE_E, l_e, axis=-1)
     )
     return r, v
 
@@ -250,7 +251,9 @@ def nominal_constellation(
         raise ValueError(f"Expected `week` to be a non-negative integer, got {week!r}")
     toe = float(toe)
     if not 0.0 <= toe < SECONDS_PER_WEEK:
-        raise ValueError(f"Expected `toe` in [0, 604800) s of week, got {toe!r}")
+        raise ValueError(
+            f"Expected `toe` in [0, {SECONDS_PER_WEEK:.0f}) s of week, got {toe!r}"
+        )
     if int(n_sats) != n_sats or not 24 <= n_sats <= 31:
         raise ValueError(f"Expected `n_sats` to be an integer in 24..31, got {n_sats!r}")
     n = int(n_sats)

@@ -73,7 +73,7 @@ from scipy.optimize import brentq
 
 from .. import earth
 from .._validate import as_array, increasing_times, positive
-from ..attitude import quat_to_dcm
+from ..attitude import cross, euler_to_dcm, quat_to_dcm
 from ..strapdown import GravityFn, NavSeries, NavState
 
 __all__ = [
@@ -338,28 +338,6 @@ class _SegmentMotion:
         euler = np.stack([roll, gam + self.pitch_offset, psi], axis=-1)
         euler_rate = np.stack([roll_dot, gam_dot, psi_dot], axis=-1)
         return NedMotion(v_n, a_n, euler, euler_rate)
-
-
-def _dcm_zyx(euler: NDArray) -> tuple[NDArray, tuple[NDArray, ...]]:
-    """``C_np = R_z(yaw) R_y(pitch) R_x(roll)`` for (n, 3) angles, in closed form.
-
-    The same matrix as :func:`insgnss.attitude.euler_to_dcm` (tested), without
-    scipy's overhead; also returns sin/cos of roll and pitch.
-    """
-    sr, cr = np.sin(euler[:, 0]), np.cos(euler[:, 0])
-    sp, cp = np.sin(euler[:, 1]), np.cos(euler[:, 1])
-    sy, cy = np.sin(euler[:, 2]), np.cos(euler[:, 2])
-    C = np.empty((len(euler), 3, 3))
-    C[:, 0, 0] = cp * cy
-    C[:, 0, 1] = sr * sp * cy - cr * sy
-    C[:, 0, 2] = cr * sp * cy + sr * sy
-    C[:, 1, 0] = cp * sy
-    C[:, 1, 1] = sr * sp * sy + cr * cy
-    C[:, 1, 2] = cr * sp * sy - sr * cy
-    C[:, 2, 0] = -sp
-    C[:, 2, 1] = sr * cp
-    C[:, 2, 2] = cr * cp
-    return C, (sr, cr, sp, cp)
 
 
 class _Stationary:
@@ -695,19 +673,16 @@ class Trajectory:
             )
         return t
 
-    def _gravity_e(self, r_e: NDArray) -> NDArray:
-        g = earth.gravity_e(r_e)
-        if self._dg is not None:
-            g = g + self._dg_checked(r_e)
-        return g
-
-    def _dg_checked(self, r_e: NDArray) -> NDArray:
+    def _disturbed(self, g_e: NDArray, r_e: NDArray) -> NDArray:
+        """``g_e`` plus the gravity disturbance at ``r_e`` (checked), if there is one."""
+        if self._dg is None:
+            return g_e
         dg = np.asarray(self._dg(r_e), dtype=float)
         if dg.shape != r_e.shape:
             raise ValueError(
                 f"Expected `gravity_disturbance(r_e)` to have shape {r_e.shape}, got {dg.shape}"
             )
-        return dg
+        return g_e + dg
 
     def _evaluate(self, t: NDArray, full: bool) -> dict[str, NDArray]:
         geo = self._geodetic(t)
@@ -725,9 +700,11 @@ class Trajectory:
         w_ie = np.stack([_W * cl, np.zeros_like(cl), -_W * sl], axis=-1)
         C_ne = earth.C_ne(lat, lon)
         r_e = earth.geodetic_to_ecef(lat, lon, h)
-        g_n = np.einsum("nji,nj->ni", C_ne, self._gravity_e(r_e))
-        f_n = a_n + np.cross(w_en + 2.0 * w_ie, v_n) - g_n
-        C_np, (sphi, cphi, sth, cth) = _dcm_zyx(eul)
+        g_n = np.einsum("nji,nj->ni", C_ne, self._disturbed(earth.gravity_e(r_e), r_e))
+        f_n = a_n + cross(w_en + 2.0 * w_ie, v_n, axis=-1) - g_n
+        C_np = euler_to_dcm(eul[:, 0], eul[:, 1], eul[:, 2])
+        sphi, cphi = np.sin(eul[:, 0]), np.cos(eul[:, 0])
+        sth, cth = np.sin(eul[:, 1]), np.cos(eul[:, 1])
         w_np = np.stack(
             [
                 deul[:, 0] - deul[:, 2] * sth,
@@ -744,7 +721,7 @@ class Trajectory:
             out.update(
                 lat=lat, lon=lon, h=h, v_n=v_n, euler=eul, r_e=r_e,
                 v_e=np.einsum("nij,nj->ni", C_ne, v_n),
-                a_e=np.einsum("nij,nj->ni", C_ne, a_n + np.cross(w_en, v_n)),
+                a_e=np.einsum("nij,nj->ni", C_ne, a_n + cross(w_en, v_n, axis=-1)),
                 C_pe=C_ne @ C_np,
             )
         return out
@@ -790,10 +767,7 @@ class Trajectory:
         mechanise with the gravity the simulated IMU felt.
         """
         r = as_array(r_e, "r_e", (-1, 3))
-        g = earth.gravitation_e(r)
-        if self._dg is not None:
-            g = g + self._dg_checked(r)
-        return g
+        return self._disturbed(earth.gravitation_e(r), r)
 
 
 class ImuIncrements(NamedTuple):
