@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from insgnss.align import level
+from insgnss.align import level, standstill_intervals
 from insgnss.analysis.outages import OutageSummary, outage_schedule, score_outages
 from insgnss.analysis.plots import local_ned, save_figures
 from insgnss.ekf import ErrorStateEKF, FilterConfig, FilterResult, InitialSigmas
@@ -41,6 +41,7 @@ from insgnss.measurements import Measurement
 from insgnss.strapdown import NavState
 from insgnss.workflows.realdata import (
     ICM45686,
+    IDLING_VEHICLE,
     PreparedImu,
     accel_scale_from_standstill,
     course_heading,
@@ -48,7 +49,6 @@ from insgnss.workflows.realdata import (
     icm45686_spec,
     nhc_measurements,
     prepare_imu,
-    standstill_intervals,
     zaru_measurements,
     zupt_measurements,
 )
@@ -124,7 +124,7 @@ def run(setup: DriveSetup = DriveSetup()) -> DriveRun:
     t0 = float(gnss.t_gps[0])
 
     # standstills from the IMU alone; the first one levels and calibrates
-    stills = standstill_intervals(body.t, body.f_b, body.omega_b)
+    stills = standstill_intervals(body.t, body.f_b, body.omega_b, IDLING_VEHICLE)
     a1, b1 = stills[0]
     s1 = (body.t >= a1) & (body.t <= b1)
     k_first = int(np.searchsorted(gnss.t_gps, body.t[0]))

@@ -4,16 +4,20 @@ detection with its window edges counted, and bad input."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from insgnss import earth
 from insgnss.align import (
+    StandstillTest,
     coarse_alignment,
     detect_standstill,
     gyrocompass,
     heading_from_velocity,
     level,
+    standstill_intervals,
 )
 from insgnss.attitude import euler_to_dcm
 from insgnss.measurements import wrap_angle
@@ -174,7 +178,7 @@ def test_standstill_turntable_edges_exact():
     t, moving, i0, i1 = _segments()
     f, w = _rest_imu(len(t))
     w[moving, 2] += 2.0
-    still = detect_standstill(t, f, w, window_s=WINDOW_S)
+    still = detect_standstill(t, f, w, StandstillTest(window_s=WINDOW_S))
     assert not still[moving].any()
     assert still.sum() == (~moving).sum() - 2 * HALF
     assert still[:i0 - HALF].all() and not still[i0 - HALF:i0].any()
@@ -202,7 +206,7 @@ def test_standstill_straight_line_acceleration():
     f, w = _rest_imu(len(t))
     tau = t[moving] - t[i0]
     f[moving, 0] += 3.0 * np.sin(np.pi * tau)
-    still = detect_standstill(t, f, w, window_s=WINDOW_S)
+    still = detect_standstill(t, f, w, StandstillTest(window_s=WINDOW_S))
     assert not still[moving].any()
     n_rest = (~moving).sum()
     assert n_rest - 2 * HALF <= still.sum() < n_rest
@@ -220,7 +224,7 @@ def test_standstill_with_sensor_noise():
     f += rng.normal(0.0, 0.01, f.shape)
     w += rng.normal(0.0, 1e-3, w.shape)
     w[moving, 2] += 2.0
-    still = detect_standstill(t, f, w, window_s=WINDOW_S)
+    still = detect_standstill(t, f, w, StandstillTest(window_s=WINDOW_S))
     assert not still[moving].any()
     assert still[:i0 - HALF].all() and still[i1 + HALF:].all()
 
@@ -230,7 +234,7 @@ def test_standstill_window_rounded_to_odd_samples():
     t, moving, i0, i1 = _segments(rest_a=2.0, move=1.0, rest_b=2.0)
     f, w = _rest_imu(len(t))
     w[moving, 2] += 2.0
-    still = detect_standstill(t, f, w, window_s=0.2)
+    still = detect_standstill(t, f, w, StandstillTest(window_s=0.2))
     assert still.sum() == (~moving).sum() - 2 * 10
 
 
@@ -246,10 +250,52 @@ def test_standstill_bad_input():
     with pytest.raises(ValueError, match="`omega_ip_p`.*shape"):
         detect_standstill(t, f, w[:, :2])
     with pytest.raises(ValueError, match="`window_s`.*positive"):
-        detect_standstill(t, f, w, window_s=0.0)
+        detect_standstill(t, f, w, StandstillTest(window_s=0.0))
     with pytest.raises(ValueError, match="`accel_std_mps2`.*positive"):
-        detect_standstill(t, f, w, accel_std_mps2=-0.05)
+        detect_standstill(t, f, w, StandstillTest(accel_std_mps2=-0.05))
     f_nan = f.copy()
     f_nan[10, 1] = np.nan
     with pytest.raises(ValueError, match="`f_p`.*finite"):
         detect_standstill(t, f_nan, w)
+
+
+def _vibrating_rest_then_motion():
+    """6 s at 100 Hz: rest with a 0.03 rad/s gyro vibration (one cycle per pi samples)
+    on every axis, then from 3 s a horizontal acceleration sin(k / 20) m/s^2."""
+    t = np.arange(600) * DT
+    f = np.tile([0.0, 0.0, -9.8], (600, 1))
+    f[300:, 0] += np.sin(np.arange(300) / 20.0)
+    w = 0.03 * np.sin(np.arange(600)[:, None] * 2.0) * np.ones(3)
+    return t, f, w
+
+
+def test_standstill_per_axis_lowpassed_sees_through_vibration():
+    """The magnitude test sees the vibration's mean |omega| (about 0.033 rad/s, four
+    times the 0.5 deg/s threshold) and flags nothing; low-passed over 0.2 s (20 samples,
+    a vibration of period pi samples drops below 1e-3 of its amplitude) each axis is
+    steady at rest, and the 1 m/s^2 motion after 3 s is not."""
+    t, f, w = _vibrating_rest_then_motion()
+    assert not detect_standstill(t, f, w).any()
+    test = StandstillTest(per_axis=True, lowpass_s=0.2, accel_std_mps2=0.06,
+                          gyro_mean_radps=None, gyro_std_radps=np.radians(0.25),
+                          centred_windows=False)
+    still = detect_standstill(t, f, w, test)
+    assert still[:200].all() and not still[300:].any()
+    # the runs, shrunk by 0.25 s at both ends, kept from 1 s on
+    shrunk = replace(test, min_duration_s=1.0, shrink_s=0.25)
+    last = int(np.flatnonzero(still)[-1])
+    assert standstill_intervals(t, f, w, shrunk) == [(0.25, t[last] - 0.25)]
+    too_short = replace(shrunk, min_duration_s=t[last] - 0.5 + DT)
+    assert standstill_intervals(t, f, w, too_short) == []
+
+
+def test_standstill_test_fields_checked():
+    with pytest.raises(ValueError, match="`gyro_std_radps`.*positive"):
+        StandstillTest(gyro_std_radps=0.0)
+    with pytest.raises(ValueError, match="`lowpass_s`.*non-negative"):
+        StandstillTest(lowpass_s=-0.1)
+    with pytest.raises(ValueError, match="`shrink_s`.*non-negative"):
+        StandstillTest(shrink_s=-1.0)
+    t, f, w = _vibrating_rest_then_motion()
+    with pytest.raises(TypeError, match="`test`.*StandstillTest"):
+        detect_standstill(t, f, w, {"window_s": 1.0})

@@ -20,7 +20,7 @@ import pytest
 matplotlib.use("Agg")
 
 from insgnss import earth
-from insgnss.align import level  # noqa: E402
+from insgnss.align import level, standstill_intervals  # noqa: E402
 from insgnss.analysis.outages import outage_schedule, score_outages
 from insgnss.ekf import ErrorStateEKF, FilterConfig  # noqa: E402
 from insgnss.imu import CONSUMER_MEMS  # noqa: E402
@@ -30,10 +30,10 @@ from insgnss.measurements import GnssPosition, GnssVelocity  # noqa: E402
 from insgnss.strapdown import NavSeries, NavState  # noqa: E402
 from insgnss.workflows.realdata import (
     ICM45686,
+    IDLING_VEHICLE,
     gnss_measurements,
     icm45686_spec,
     prepare_imu,
-    standstill_intervals,
     velocity_latency,
     zaru_measurements,
 )
@@ -184,7 +184,7 @@ def test_standstills_are_stops(drive):
     """Every detected standstill is a stop by the GNSS speed; the long stops are all found."""
     imu, gnss, mounting = drive
     body = mounting.apply(imu)
-    stills = standstill_intervals(body.t, body.f_b, body.omega_b)
+    stills = standstill_intervals(body.t, body.f_b, body.omega_b, IDLING_VEHICLE)
     speed = np.hypot(gnss.v_n[:, 0], gnss.v_n[:, 1])
     for a, b in stills:
         s = (gnss.t_gps >= a) & (gnss.t_gps <= b)

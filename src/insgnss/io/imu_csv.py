@@ -486,9 +486,9 @@ def read_rtklibexplorer_imu(
     - a row with the same time stamp as the previous row is dropped (the first
       is kept) and counted; a time going backwards raises;
     - repeated samples (all six values equal to the previous row's, new time)
-      look like stale reads of the sensor: in the shipped drive all 1138 of them
-      follow a short (8-9 ms) logging interval, i.e. the logger polled before the
-      sensor had a new sample. ``repeated="drop"`` (default) removes them,
+      look like stale reads of the sensor (a logger that polled before the
+      sensor had a new sample; ``docs/real_data.md`` on the shipped drive).
+      ``repeated="drop"`` (default) removes them,
       so each kept row is a distinct measurement and its value holds until the
       next kept row; ``"keep"`` leaves them, as upstream does. Both count them.
 

@@ -347,6 +347,7 @@ def read_pos(
 
     Examples
     --------
+    >>> from insgnss.io.datasets import data_path
     >>> sol = read_pos(data_path("gnss_1934_sf.pos.gz"), height="msl",
     ...                geoid_undulation_m=-17.0)
     >>> sol.n_epochs, sol.cov_r_n.shape

@@ -1,8 +1,7 @@
-"""Real data to filter inputs, and the scoring of simulated GNSS outages.
+"""Real data to filter inputs: a recorded IMU log and GNSS solution, measurements.
 
 The readers (:mod:`insgnss.io`) give plain arrays; this module turns them into
-what :meth:`insgnss.ekf.ErrorStateEKF.run` takes, and scores a run against the
-receiver's own fixes:
+what :meth:`insgnss.ekf.ErrorStateEKF.run` takes:
 
 - :func:`gnss_measurements` - an RTKLIB solution as :class:`GnssPosition` and
   :class:`GnssVelocity` measurements, keeping the receiver's covariances
@@ -11,22 +10,21 @@ receiver's own fixes:
 - :func:`prepare_imu` - the body-frame log (mounting already applied) as
   increments, with an accelerometer scale factor applied at the edge
   (:func:`accel_scale_from_standstill`);
-- :func:`standstill_intervals`, :func:`zupt_measurements`,
-  :func:`zaru_measurements` (with :class:`WindowedZeroAngularRate`),
-  :func:`nhc_measurements` - the pseudo-measurements of a wheeled vehicle from
-  the IMU alone (they must work in GNSS outages);
+- :func:`zupt_measurements`, :func:`zaru_measurements` (with
+  :class:`WindowedZeroAngularRate`), :func:`nhc_measurements` - the
+  pseudo-measurements of a wheeled vehicle from the IMU alone (they must work in
+  GNSS outages), at the standstills that :func:`insgnss.align.standstill_intervals`
+  finds with :data:`IDLING_VEHICLE`;
 - :func:`course_heading` - an initial yaw from the GNSS course over ground;
   :func:`velocity_latency` - the lag of a receiver's velocities, from a run's
   innovations;
-- :func:`outage_schedule`, :func:`score_outages` - the outage protocol of
-  ``docs/real_data.md``: per outage the largest horizontal error and the
-  vertical error at its end, in local NED at each withheld fix, never after
-  aligning trajectories;
 - :data:`ICM45686` - the filter's tuning for the TDK ICM-45686 consumer MEMS
-  IMU of the shipped drive (:func:`icm45686_spec` documents every figure).
+  IMU of the shipped drive (:func:`icm45686_spec`; the evidence for each figure
+  is in ``docs/real_data.md``).
 
-Time is whatever the inputs use (GPS seconds for :mod:`insgnss.io`); every
-function here works on the times it is given, nothing is re-based.
+The scoring of simulated outages is :mod:`insgnss.analysis.outages`. Time is
+whatever the inputs use (GPS seconds for :mod:`insgnss.io`); every function here
+works on the times it is given, nothing is re-based.
 """
 
 from __future__ import annotations
@@ -40,9 +38,10 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.ndimage import uniform_filter1d
 
 from .. import earth
-from .._validate import as_array, increasing_times, interp_rows, positive
+from .._validate import as_array, interp_rows, positive
+from ..align import StandstillTest
 from ..ekf import FilterResult
-from ..imu import UG, ImuSpec
+from ..imu import DEG, UG, ImuSpec
 from ..io.pos import Q_FIX, Q_FLOAT, PosSolution
 from ..measurements import (
     GnssPosition,
@@ -56,14 +55,13 @@ from ..mounting import BodyImuLog
 from ..strapdown import increments_from_rates
 
 __all__ = [
-    "DEG",
     "icm45686_spec",
     "ICM45686",
+    "IDLING_VEHICLE",
     "gnss_measurements",
     "PreparedImu",
     "accel_scale_from_standstill",
     "prepare_imu",
-    "standstill_intervals",
     "zupt_measurements",
     "WindowedZeroAngularRate",
     "zaru_measurements",
@@ -71,9 +69,6 @@ __all__ = [
     "course_heading",
     "velocity_latency",
 ]
-
-
-DEG = np.pi / 180.0
 
 
 def icm45686_spec(
@@ -102,21 +97,14 @@ def icm45686_spec(
     - ARW = ``N_g * 60`` deg/sqrt(h) (1 deg/s/sqrt(Hz) = 60 deg/sqrt(h));
       VRW = ``N_a * 1e-6 * g0 * 60`` m/s/sqrt(h). ``noise_factor_*`` multiply
       them to cover what the datasheet does not know: engine and road
-      vibration. At the drive's stops (engine idling) the Allan deviation at
-      1 s puts the white noise at 1.3-8.5x (gyro) and 2.6-5.7x (accelerometer)
-      the datasheet; driving shakes the sensor 2.5-12x harder still.
-      :data:`ICM45686` uses 30x and 10x, the factors at which the GNSS
-      innovations of the drive are consistent (mean NIS per degree of freedom
-      0.97 and 1.01).
+      vibration.
     - The bias random walks become first-order Gauss-Markov processes of
       correlation time ``tau`` with the same driving noise, times
       ``bias_factor_*``: ``sigma = q * sqrt(tau / 2)`` (driving PSD
       ``2 sigma^2 / tau = q^2``); with ``tau`` longer than the data this acts as
       the random walk.
     - Turn-on biases: the filter's prior (random constants in the filter's
-      default layout). The stops show a gyro bias of up to 0.17 deg/s (z axis);
-      0.3 deg/s and 0.1 m/s^2 (about 10 mg) cover what the data and upstream's
-      initial uncertainties say.
+      default layout), standard deviations as given.
 
     Parameters
     ----------
@@ -168,11 +156,32 @@ def icm45686_spec(
     )
 
 
-#: The tuning used by ``examples/real_drive.py`` (see :func:`icm45686_spec` and
-#: ``docs/real_data.md``): white noise 30x (gyro) and 10x (accelerometer) the
-#: datasheet, gyro bias random walk 20x, correlation time 1 h.
+#: The tuning used by ``examples/real_drive.py`` (see :func:`icm45686_spec`;
+#: ``docs/real_data.md`` has the evidence): white noise 30x (gyro) and 10x
+#: (accelerometer) the datasheet, gyro bias random walk 20x, correlation time 1 h.
 ICM45686 = icm45686_spec(noise_factor_gyro=30.0, noise_factor_accel=10.0, bias_factor_gyro=20.0,
                          bias_corr_time_s=3600.0)
+
+
+#: The standstill test for a vehicle whose engine runs at its stops
+#: (:func:`insgnss.align.standstill_intervals`; ``docs/real_data.md`` has its
+#: evidence on the shipped drive). Idling vibration can shake the IMU more than
+#: cruising on a smooth road, so magnitudes cannot tell the two apart: each axis
+#: is low-passed by a 0.2 s moving mean, and over 1 s the standard deviation of
+#: every axis must stay below 0.06 m/s^2 and 0.25 deg/s (no test of the mean
+#: rate); stretches are shrunk by 0.25 s at both ends and kept from 1 s on; the
+#: windows are the nearest number of samples.
+IDLING_VEHICLE = StandstillTest(
+    window_s=1.0,
+    accel_std_mps2=0.06,
+    gyro_mean_radps=None,
+    gyro_std_radps=0.25 * DEG,
+    per_axis=True,
+    lowpass_s=0.2,
+    centred_windows=False,
+    min_duration_s=1.0,
+    shrink_s=0.25,
+)
 
 
 def _check_pos(pos: object) -> PosSolution:
@@ -230,8 +239,8 @@ def gnss_measurements(
     velocity_sigma_scale : float, optional
         Factor on the velocity standard deviations; default ``sigma_scale``.
     sigma_floor_m, sigma_floor_mps : float
-        Smallest standard deviation per axis after scaling [m], [m/s]: receiver
-        sigmas of an RTK fix (1 cm) ignore the time correlation of its errors.
+        Smallest standard deviation per axis after scaling [m], [m/s] (a
+        receiver's sigmas ignore the time correlation of its errors).
     quality_scale : mapping of int to float, optional
         Extra factor per quality flag; default ``{Q_FIX: 1, Q_FLOAT: 3}``.
         Epochs whose flag is not in the mapping are left out.
@@ -242,13 +251,18 @@ def gnss_measurements(
     velocity_time_offset_s : float
         Added to the velocity time stamps on top of ``time_offset_s`` [s]: a
         receiver's velocity can refer to an earlier instant than its position
-        (the shipped drive's u-blox velocities lag its positions by about
-        0.11 s, see :func:`velocity_latency`).
+        (:func:`velocity_latency` measures the lag).
 
     Returns
     -------
     list of Measurement
         Position and velocity measurements, in time order.
+
+    Raises
+    ------
+    ValueError
+        ``velocity=True`` with a solution without velocities; a scale that is
+        not positive, a negative floor.
 
     Examples
     --------
@@ -268,7 +282,8 @@ def gnss_measurements(
     qs = {Q_FIX: 1.0, Q_FLOAT: 3.0} if quality_scale is None else dict(quality_scale)
     for q, s in qs.items():
         positive(s, f"quality_scale[{q}]")
-    if velocity and (pos.v_e is None or pos.cov_v_n is None):
+    v_e, cov_v_n = pos.v_e, pos.cov_v_n
+    if velocity and (v_e is None or cov_v_n is None):
         raise ValueError("Expected a solution with velocity and its sigmas for velocity=True")
     t = pos.t_gps + float(time_offset_s)
     tv = t + float(velocity_time_offset_s)
@@ -286,13 +301,13 @@ def gnss_measurements(
     cov_r = cov_v = None
     if position:
         cov_r = Cne @ _scaled_cov_n(pos.cov_r_n[idx], sigma_scale * factor, sigma_floor_m) @ Ct
-    if velocity:
-        cov_v = Cne @ _scaled_cov_n(pos.cov_v_n[idx], vscale * factor, sigma_floor_mps) @ Ct
+    if velocity and cov_v_n is not None:
+        cov_v = Cne @ _scaled_cov_n(cov_v_n[idx], vscale * factor, sigma_floor_mps) @ Ct
     for j, k in enumerate(idx):
         if cov_r is not None and keep_r[k]:
             out.append(GnssPosition(t[k], pos.r_e[k], 0.5 * (cov_r[j] + cov_r[j].T), lever))
-        if cov_v is not None and keep_v[k]:
-            out.append(GnssVelocity(tv[k], pos.v_e[k], 0.5 * (cov_v[j] + cov_v[j].T), lever))
+        if cov_v is not None and v_e is not None and keep_v[k]:
+            out.append(GnssVelocity(tv[k], v_e[k], 0.5 * (cov_v[j] + cov_v[j].T), lever))
     out.sort(key=lambda m: m.t)
     return out
 
@@ -391,90 +406,6 @@ def prepare_imu(body: BodyImuLog, *, accel_scale: float = 1.0) -> PreparedImu:
     return PreparedImu(np.asarray(body.t), f, w, t_end, dth, dv, float(accel_scale))
 
 
-def standstill_intervals(
-    t: ArrayLike,
-    f_p: ArrayLike,
-    omega_ip_p: ArrayLike,
-    *,
-    lowpass_s: float = 0.2,
-    window_s: float = 1.0,
-    accel_std_mps2: float = 0.06,
-    gyro_std_radps: float = 0.25 * DEG,
-    min_duration_s: float = 1.0,
-    shrink_s: float = 0.25,
-) -> list[tuple[float, float]]:
-    """Standstills of a vehicle whose engine runs, from the IMU alone, as ``(start, end)`` [s].
-
-    Engine vibration at idle is stronger than the motion of a car cruising on
-    a smooth road (the drive's standstills show gyro standard deviations up
-    to 2.4 deg/s), so the magnitude-based detector of
-    :func:`insgnss.align.detect_standstill` cannot tell the two apart. Here
-    each axis is first low-passed by a moving mean over ``lowpass_s``, which
-    removes the vibration (tens of Hz) and keeps the motion of the car body
-    (below a few Hz); a sample is at rest when, over the centred
-    ``window_s``, the standard deviation of every low-passed axis stays below
-    ``accel_std_mps2`` and ``gyro_std_radps``. Runs shorter than
-    ``min_duration_s`` are dropped, and each run is shrunk by ``shrink_s`` at
-    both ends so that the first and last moments of motion are not declared
-    at rest. On the shipped drive the defaults find the five stops the GNSS
-    velocity shows (all but a half-second one) and nothing else.
-
-    Parameters
-    ----------
-    t : array_like, shape (n,)
-        Sample times [s], strictly increasing.
-    f_p, omega_ip_p : array_like, shape (n, 3)
-        Specific force [m/s^2] and angular rate [rad/s], body axes.
-    lowpass_s, window_s : float
-        Lengths of the low-pass and of the detection window [s].
-    accel_std_mps2, gyro_std_radps : float
-        Thresholds on the per-axis standard deviations.
-    min_duration_s, shrink_s : float
-        Shortest standstill kept, and the margin removed at both ends [s].
-
-    Returns
-    -------
-    list of (float, float)
-
-    Examples
-    --------
-    >>> t = np.arange(600) * 0.01
-    >>> f = np.tile([0.0, 0.0, -9.8], (600, 1)); f[300:, 0] += np.sin(np.arange(300) / 20)
-    >>> w = 0.03 * np.sin(np.arange(600)[:, None] * 2.0) * np.ones(3)  # "vibration"
-    >>> [(round(a, 2), round(b, 2)) for a, b in standstill_intervals(t, f, w)]
-    [(0.25, 2.32)]
-    """
-    t = increasing_times(t, "t")
-    f = as_array(f_p, "f_p", (len(t), 3))
-    w = as_array(omega_ip_p, "omega_ip_p", (len(t), 3))
-    for v, n in ((lowpass_s, "lowpass_s"), (window_s, "window_s"),
-                 (accel_std_mps2, "accel_std_mps2"), (gyro_std_radps, "gyro_std_radps")):
-        positive(v, n)
-    positive(min_duration_s, "min_duration_s", allow_zero=True)
-    positive(shrink_s, "shrink_s", allow_zero=True)
-    if len(t) < 3:
-        return []
-    dt = float(np.median(np.diff(t)))
-    n_lp = max(1, int(round(lowpass_s / dt)))
-    n_w = max(3, int(round(window_s / dt)))
-
-    def std_max(x: NDArray) -> NDArray:
-        x = uniform_filter1d(x, n_lp, axis=0, mode="nearest")
-        m = uniform_filter1d(x, n_w, axis=0, mode="nearest")
-        v = uniform_filter1d(x * x, n_w, axis=0, mode="nearest") - m * m
-        return np.sqrt(np.maximum(v, 0.0)).max(axis=1)
-
-    still = (std_max(f) < accel_std_mps2) & (std_max(w) < gyro_std_radps)
-    d = np.diff(np.concatenate([[0], still.astype(np.int8), [0]]))
-    starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1
-    out = []
-    for a, b in zip(starts, stops, strict=True):
-        ta, tb = float(t[a]) + shrink_s, float(t[b]) - shrink_s
-        if tb - ta >= min_duration_s:
-            out.append((ta, tb))
-    return out
-
-
 def _grid(intervals: Sequence[tuple[float, float]], t: NDArray, rate_hz: float) -> NDArray:
     """IMU sample indices on a grid of ``rate_hz`` inside the intervals."""
     positive(rate_hz, "rate_hz")
@@ -495,7 +426,12 @@ def zupt_measurements(
     rate_hz: float = 4.0,
     sigma_mps: float = 0.02,
 ) -> list[ZeroVelocity]:
-    """Zero-velocity updates at ``rate_hz`` inside the standstills, at IMU sample times."""
+    """Zero-velocity updates at ``rate_hz`` inside the standstills, at IMU sample times.
+
+    ``intervals`` are the standstills ``(start, end)`` [s]
+    (:func:`insgnss.align.standstill_intervals`); ``sigma_mps`` is the standard
+    deviation of each update [m/s], > 0.
+    """
     positive(sigma_mps, "sigma_mps")
     k = _grid(intervals, imu.t_end, rate_hz)
     return [ZeroVelocity(float(imu.t_end[j]), sigma_mps) for j in k]
@@ -507,8 +443,7 @@ class WindowedZeroAngularRate(ZeroAngularRate):
 
     The filter evaluates ZARU with its angular rate at the measurement time:
     the (corrected) rate of the IMU interval that ends there. Engine vibration
-    makes that sample noisy (2.6 deg/s on the y axis at the drive's first
-    stop), while its mean over a second is steady to 0.005-0.03 deg/s. Observing
+    makes that sample noisy, while its mean over a second is steady. Observing
     ``y = omega_inst - omega_mean`` (both raw) instead of 0 turns the residual
     ``h - y`` into ``omega_mean - bias estimate - C_pe^T omega_ie``: a ZARU on
     the window mean, with the same ``H``. The measurement must be placed at the
@@ -546,10 +481,25 @@ def zaru_measurements(
     At each grid time (an increment's end time ``t_end[k]``) the mean rate is
     that of the increments over the ``window_s`` centred there, clipped to the
     standstill (so it looks up to ``window_s / 2`` ahead in the IMU data, as
-    the centred standstill detector does); ``sigma_radps`` is the standard
-    deviation of that mean: the Allan deviation at ``window_s`` is
-    0.005-0.03 deg/s at the drive's stops, and the default 0.05 deg/s leaves
-    room for the vibration's low-frequency part.
+    the standstill detector does); ``sigma_radps`` is the standard deviation of
+    that mean (about the Allan deviation at ``window_s``, with room for the
+    vibration's low-frequency part).
+
+    Parameters
+    ----------
+    imu : PreparedImu
+    intervals : sequence of (start, end)
+        Standstills [s] (:func:`insgnss.align.standstill_intervals`).
+    rate_hz : float
+        Rate of the updates inside the standstills [Hz].
+    window_s : float
+        Length of the averaging window [s], > 0.
+    sigma_radps : float
+        Standard deviation of each update [rad/s], > 0.
+
+    Returns
+    -------
+    list of WindowedZeroAngularRate
     """
     positive(window_s, "window_s")
     positive(sigma_radps, "sigma_radps")
@@ -595,7 +545,7 @@ def nhc_measurements(
     ----------
     imu : PreparedImu
     standstills : sequence of (start, end)
-        From :func:`standstill_intervals`.
+        From :func:`insgnss.align.standstill_intervals`.
     rate_hz : float
         Rate of the constraint when ``times`` is not given.
     times : array_like, shape (m,), optional
@@ -610,10 +560,10 @@ def nhc_measurements(
     C_vp : array_like, shape (3, 3), optional
         Body to vehicle axes (identity: the mounting already rotated the data
         into the vehicle axes).
-
     lever_arm_p : array_like, shape (3,)
         From the IMU to the constrained point (e.g. the rear axle's ground
         contact), body axes [m]; default zero (the constraint at the IMU).
+
     Returns
     -------
     list of NonHolonomic
