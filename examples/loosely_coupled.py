@@ -64,7 +64,7 @@ def perturbed_start(
     so the draw only perturbs position, velocity and attitude.
     """
     P0 = ekf.initial_covariance(sc.truth0, config)
-    lay = config.layout
+    lay = config.state_layout
     nav_part = np.r_[lay["dx_e"], lay["dv_e"], lay["psi_e"]]
     dx0 = np.zeros(lay.dim)
     L = np.linalg.cholesky(P0[np.ix_(nav_part, nav_part)])
@@ -175,7 +175,7 @@ def main(
         }
         out["files"] = save_figures(figs, out_dir_for(NAME, out_dir))
     out["runtime_s"] = time.perf_counter() - t_start
-    out["n_states"] = config.layout.dim
+    out["n_states"] = config.state_layout.dim
     if verbose:
         _print(out, sc, duration_s, outages)
     return out

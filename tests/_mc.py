@@ -18,6 +18,7 @@ from insgnss.sim.imu_errors import corrupt_imu
 from insgnss.sim.scenarios import drive_segments, fix_measurements
 from insgnss.sim.trajectory import Trajectory, imu_increments
 
+BLOCKS = ("dx_e", "dv_e", "psi_e")
 DURATION = 300.0
 RATE = 50.0
 OUTAGE = (150.0, 210.0)
@@ -41,8 +42,8 @@ def trajectory_and_exact():
 @dataclass
 class Run:
     t: np.ndarray  # record times
-    err: np.ndarray  # (m, 15) true error of the posterior (computed - true)
-    P: np.ndarray  # (m, 15, 15)
+    err: np.ndarray  # (m, 15) true error of the posterior (computed - true), NAV15 order
+    P: np.ndarray  # (m, 15, 15) its covariance
     C_ne: np.ndarray  # (m, 3, 3)
     result: ekf.FilterResult
 
@@ -66,15 +67,16 @@ def one_run(seed: int, imu: ImuSpec = TACTICAL, *, r_scale: float = 1.0,
     cfg = ekf.FilterConfig(filter_imu or imu, initial=INITIAL, layout=layout)
     truth0 = traj.state(0.0)
     P0 = ekf.initial_covariance(truth0, cfg)
-    dx0 = np.linalg.cholesky(P0) @ rng.standard_normal(layout.dim)
-    dx0[9:] = 0.0  # the sensor errors are in the IMU data already
+    draw = np.linalg.cholesky(P0) @ rng.standard_normal(layout.dim)
+    # only the navigation part: the sensor errors are in the IMU data already
+    dx0 = layout.pack(**{b: draw[layout[b]] for b in BLOCKS})
     kf = ekf.ErrorStateEKF(inject_error(truth0, dx0, layout), cfg, P0)
     res = kf.run(t_imu[1:], meas_imu.dtheta_p, meas_imu.dv_p, meas, store_smoother=True,
                  record_interval_s=1.0)
     tt = res.t_epoch
     truth = traj.states(tt)
     sol = res.solution_epoch
-    err = np.zeros((len(tt), 15))
+    err = np.zeros((len(tt), NAV15.dim))
     err[:, NAV15["dx_e"]] = sol.r_e - truth.r_e
     err[:, NAV15["dv_e"]] = sol.v_e - truth.v_e
     # C_est = exp(-[psi x]) C_true  ->  psi = -rotvec(C_est C_true^T)
@@ -82,17 +84,15 @@ def one_run(seed: int, imu: ImuSpec = TACTICAL, *, r_scale: float = 1.0,
     k = np.searchsorted(meas_imu.errors.t, tt)
     err[:, NAV15["da_p"]] = res.accel_error - meas_imu.errors.accel_bias[k]
     err[:, NAV15["dw_p"]] = res.gyro_error - meas_imu.errors.gyro_bias[k]
-    P = res.smoother["P_post"]
-    if layout is not NAV15:  # total sensor error = Gauss-Markov + turn-on blocks
-        T = np.zeros((15, layout.dim))
-        T[:, :15] = np.eye(15)
-        T[9:12, layout["da0_p"]] = np.eye(3)
-        T[12:15, layout["dw0_p"]] = np.eye(3)
-        P = T @ P @ T.T
+    # covariance of the NAV15 quantities: the navigation blocks, and the total sensor
+    # errors as the sums of their blocks (Gauss-Markov plus turn-on with NAV21)
+    T = np.zeros((NAV15.dim, layout.dim))
+    for b in BLOCKS:
+        T[NAV15[b], layout[b]] = np.eye(3)
+    T[NAV15["da_p"]] = layout.sensor_sum("accel")
+    T[NAV15["dw_p"]] = layout.sensor_sum("gyro")
+    P = T @ res.smoother.P_post @ T.T
     return Run(tt, err, P, truth.C_ne, res)
-
-
-BLOCKS = ("dx_e", "dv_e", "psi_e")
 
 
 def consistency(runs: list[Run], check_every_s: float = 30.0) -> dict:

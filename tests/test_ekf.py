@@ -4,14 +4,17 @@ outliers, step == batch, bad input."""
 from __future__ import annotations
 
 import dataclasses
+from typing import ClassVar
 
 import numpy as np
 import pytest
+from scipy.stats import chi2
 
 from _mc import OUTAGE, consistency, is_consistent, one_run
 from insgnss import earth, ekf
 from insgnss.attitude import dcm_to_rotvec
 from insgnss.errors import NAV15, NAV21
+from insgnss.gating import DEFAULT_GATES, Gate, GateWarning
 from insgnss.imu import CONSUMER_MEMS, TACTICAL
 from insgnss.measurements import (
     GnssPosition,
@@ -23,6 +26,7 @@ from insgnss.measurements import (
 )
 from insgnss.sim.gnss import simulate_gnss
 from insgnss.sim.imu_errors import corrupt_imu
+from insgnss.sim.scenarios import car_drive
 from insgnss.sim.trajectory import Trajectory, accelerate, cruise, imu_increments, turn
 from insgnss.strapdown import NavState
 
@@ -85,7 +89,8 @@ def test_biases_recovered(mc_runs):
     vertical gyro 0.75 (measured with NAV21, sigma of the total bias: 0.12/0.12/0.03 and
     0.31/0.28/0.56 in this 300 s drive: the vertical gyro bias is seen only through the
     heading's effect on the horizontal accelerations)."""
-    z = np.array([r.err[-1, 9:] / np.sqrt(np.diag(r.P[-1]))[9:] for r in mc_runs])
+    sensors = np.r_[NAV15["da_p"], NAV15["dw_p"]]  # Run.err and Run.P are in NAV15 order
+    z = np.array([r.err[-1, sensors] / np.sqrt(np.diag(r.P[-1]))[sensors] for r in mc_runs])
     assert np.mean(np.abs(z) < 3.0) >= 0.95
     for r in mc_runs[:5]:
         sig = np.sqrt(np.diagonal(r.P, axis1=1, axis2=2))
@@ -102,15 +107,17 @@ def test_outage_inside_three_sigma(mc_runs):
     inside_ok = []
     for r in mc_runs:
         sel = (r.t >= OUTAGE[0]) & (r.t <= OUTAGE[1])
-        en = np.einsum("nji,nj->ni", r.C_ne[sel], r.err[sel, 0:3])
-        Pn = np.einsum("nji,njk,nkl->nil", r.C_ne[sel], r.P[sel, 0:3, 0:3], r.C_ne[sel])
+        pos = NAV15["dx_e"]
+        en = np.einsum("nji,nj->ni", r.C_ne[sel], r.err[sel, pos])
+        Pn = np.einsum("nji,njk,nkl->nil", r.C_ne[sel], r.P[sel, pos, pos], r.C_ne[sel])
         sn = np.sqrt(np.diagonal(Pn, axis1=1, axis2=2))
         inside_ok.append(bool(np.all(np.abs(en) <= 3.0 * sn)))
     assert np.mean(inside_ok) >= 0.95
     # and the outage is a real test: sigma grows well beyond the GNSS level
     r = mc_runs[0]
     sel = (r.t >= OUTAGE[0]) & (r.t <= OUTAGE[1])
-    assert np.sqrt(r.P[sel][-1, 0, 0]) > 3 * np.sqrt(r.P[sel][0, 0, 0])
+    x0 = NAV15.index("dx_e", 0)
+    assert np.sqrt(r.P[sel][-1, x0, x0]) > 3 * np.sqrt(r.P[sel][0, x0, x0])
 
 
 @pytest.mark.slow
@@ -149,8 +156,8 @@ def test_open_and_closed_loop_agree_on_small_errors():
                                                        meas)
     a, b = out[True], out[False]
     np.testing.assert_allclose(a.t_epoch, b.t_epoch)
-    sig_r = a.sigma[:, 0:3]
-    sig_v = a.sigma[:, 3:6]
+    sig_r = a.block_sigma("dx_e")
+    sig_v = a.block_sigma("dv_e")
     assert np.all(np.abs(a.solution_epoch.r_e - b.solution_epoch.r_e) < 0.05 * sig_r)
     assert np.all(np.abs(a.solution_epoch.v_e - b.solution_epoch.v_e) < 0.05 * sig_v)
     # the covariances are linearised about slightly different states: within 1 %
@@ -198,7 +205,8 @@ def test_static_mems_with_zupt():
     Cne = earth.C_ne(lat, lon)
 
     def sig_ned(res):  # attitude sigmas in NED from the full covariance
-        P = res.smoother["P_post"][:, 6:9, 6:9]
+        psi = NAV21["psi_e"]
+        P = res.smoother.P_post[:, psi, psi]
         return np.sqrt(np.diagonal(Cne.T @ P @ Cne, axis1=1, axis2=2))
 
     sig_n = sig_ned(r)
@@ -239,8 +247,8 @@ def test_outliers_rejected():
     cfg = ekf.FilterConfig(IMU, initial=INITIAL, layout=LAYOUT)
     truth0 = traj.state(0.0)
     P0 = ekf.initial_covariance(truth0, cfg)
-    dx0 = np.linalg.cholesky(P0) @ r2.standard_normal(LAYOUT.dim)
-    dx0[9:] = 0.0
+    draw = np.linalg.cholesky(P0) @ r2.standard_normal(LAYOUT.dim)
+    dx0 = LAYOUT.pack(**{b: draw[LAYOUT[b]] for b in ("dx_e", "dv_e", "psi_e")})
     nav0 = inject_error(truth0, dx0, LAYOUT)
     runs = {}
     for name, rr in (("clean", gnss.r_e), ("outliers", r_meas)):
@@ -350,7 +358,7 @@ def test_gate_reset_after_breaks_a_lock_out():
     locked = ekf.ErrorStateEKF(nav0, ekf.FilterConfig(IMU, initial=init)).run(t, dth, dv, fixes)
     assert locked.n_rejected("gnss_pos") == 20
     cfg = ekf.FilterConfig(IMU, initial=init, gate_reset_after=3)
-    with pytest.warns(ekf.GateWarning, match="consecutive rejections"):
+    with pytest.warns(GateWarning, match="consecutive rejections"):
         res = ekf.ErrorStateEKF(nav0, cfg).run(t, dth, dv, fixes)
     rec = res.innovations["gnss_pos"]
     assert list(rec.accepted[:4]) == [False, False, False, True]
@@ -401,7 +409,88 @@ def test_forced_update_reports_the_failing_nis():
     fixes = [GnssPosition(s, nav0.r_e + 200.0 * east, 0.5) for s in (1.0, 2.0, 3.0)]
     cfg = ekf.FilterConfig(IMU, gate_reset_after=2,
                            initial=ekf.InitialSigmas(position_m=0.5, tilt_rad=1e-4))
-    with pytest.warns(ekf.GateWarning):
+    with pytest.warns(GateWarning):
         res = ekf.ErrorStateEKF(nav0, cfg).run(t, dth, dv, fixes)
     rec = res.innovations["gnss_pos"]
     assert rec.forced[2] and rec.nis[2] > 1e3  # the NIS that failed the gate
+
+
+def test_gps_seconds_give_the_same_run_as_seconds_from_zero():
+    """The same 30 s drive with every time shifted by 1.4e9 s (GPS seconds): the same
+    records and output samples, and the same solution to what the rounding of the
+    shifted time stamps allows. A stamp near 1.4e9 s is rounded by up to
+    eps = 2^-23 s = 1.2e-7 s; that moves a fix along the track by |v| eps (|v| < 20 m/s)
+    and an interval by 2 eps, hence the integrated gravity by 2 g eps in velocity and,
+    over the 1 s between fixes, 2 g eps * 1 s in position; the process noise changes
+    by at most 2 eps / 0.1 s relative (the record grid). The record grid (0.1 s) and
+    the velocity fixes (3.3 ms before an IMU sample) do not fall exactly on the
+    shifted samples: the run's own time axis and TIME_TOLERANCE_S make them."""
+    sc = car_drive(30.0, IMU, rng=0)
+    meas = [dataclasses.replace(m, t=m.t - 0.0033) if m.kind == "gnss_vel" else m
+            for m in sc.measurements]
+    shift = 1.4e9
+    eps = np.spacing(shift) / 2
+    res = {}
+    for t0 in (0.0, shift):
+        n0 = sc.truth0
+        nav0 = NavState(n0.t + t0, n0.r_e, n0.v_e, n0.C_pe)
+        moved = [dataclasses.replace(m, t=m.t + t0) for m in meas]
+        res[t0] = ekf.ErrorStateEKF(nav0, ekf.FilterConfig(IMU)).run(
+            sc.t + t0, sc.dtheta_p, sc.dv_p, moved, record_interval_s=0.1, output_every=7)
+    a, b = res[0.0], res[shift]
+    assert len(a.t_epoch) == len(b.t_epoch) == 300 + 30  # grid, plus the velocity fixes
+    assert len(a.nav.t) == len(b.nav.t)
+    np.testing.assert_allclose(b.t_epoch - shift, a.t_epoch, rtol=0, atol=2 * eps)
+    np.testing.assert_allclose(b.nav.t - shift, a.nav.t, rtol=0, atol=2 * eps)
+    g = 9.81
+    np.testing.assert_allclose(b.nav.r_e, a.nav.r_e, rtol=0, atol=(20.0 + 2 * g * 1.0) * eps)
+    np.testing.assert_allclose(b.solution_epoch.v_e, a.solution_epoch.v_e, rtol=0,
+                               atol=2 * g * eps + 5.0 * eps)  # and |a| eps, |a| < 5 m/s^2
+    np.testing.assert_allclose(b.sigma, a.sigma, rtol=2 * eps / 0.1)
+    assert {k: r.accepted.sum() for k, r in a.innovations.items()} == \
+        {k: r.accepted.sum() for k, r in b.innovations.items()}
+
+
+def test_gate_counts_consecutive_rejections_per_kind():
+    """Threshold = chi-square quantile; reset_after=2 forces the third rejection in a
+    row of one kind (and only of that kind); an accepted measurement restarts the count."""
+    gate = Gate({"gnss_pos": 0.99}, reset_after=2)
+    assert gate.threshold("gnss_pos", 3) == pytest.approx(chi2.ppf(0.99, 3))
+    assert gate.threshold("unknown", 2) == np.inf  # kinds without a probability: no gate
+    assert gate.probabilities["zupt"] == DEFAULT_GATES["zupt"]
+    big = 1e3
+    verdicts = [gate.judge("gnss_pos", big, 3) for _ in range(3)]
+    assert [(v.accepted, v.forced, v.rejections) for v in verdicts] == \
+        [(False, False, 0), (False, False, 1), (True, True, 2)]
+    assert gate.judge("gnss_vel", big, 3).accepted is False  # its own count
+    gate.judge("gnss_pos", big, 3)
+    assert gate.judge("gnss_pos", 0.1, 3) == (True, False, 1)
+    assert gate.rejections("gnss_pos") == 0 and gate.rejections("gnss_vel") == 1
+    never = Gate()
+    assert not any(never.judge("gnss_pos", big, 3).accepted for _ in range(5))
+    with pytest.raises(ValueError, match="gate_reset_after"):
+        Gate(reset_after=-1)
+
+
+def test_the_filter_asks_the_measurement_whether_it_is_at_rest():
+    """A ZUPT under another kind name builds F exactly as a ZUPT does (the filter does
+    not know kinds); without the at-rest hint the covariance differs."""
+
+    @dataclasses.dataclass(frozen=True)
+    class Standstill(ZeroVelocity):
+        kind: ClassVar[str] = "standstill"
+
+    @dataclasses.dataclass(frozen=True)
+    class PlainVelocity(ZeroVelocity):
+        kind: ClassVar[str] = "standstill"
+        rest_tolerance_mps2: ClassVar[float | None] = None
+
+    nav0, t, dth, dv = _rest_data(500)
+    dv = dv + np.random.default_rng(3).normal(0.0, 0.02 * 0.01, dv.shape)  # noisy f
+    cfg = ekf.FilterConfig(IMU, gates={"standstill": DEFAULT_GATES["zupt"]})
+    out = {}
+    for cls in (ZeroVelocity, Standstill, PlainVelocity):
+        zupts = [cls(s, 0.01) for s in t[9::10]]
+        out[cls] = ekf.ErrorStateEKF(nav0, cfg).run(t, dth, dv, zupts, record_interval_s=0.0)
+    np.testing.assert_array_equal(out[Standstill].sigma, out[ZeroVelocity].sigma)
+    assert np.abs(out[PlainVelocity].sigma - out[ZeroVelocity].sigma).max() > 0.0

@@ -231,7 +231,8 @@ def _swap_betas(F, layout, row, col):
 
 
 def _drop(F, layout, row, col):
-    F[..., layout[row], layout[col]] = -E._OMEGA2  # the seed's (6.5): no Gamma
+    # the seed's (6.5): no Gamma
+    F[..., layout[row], layout[col]] = -earth.OMEGA_IE_SKEW @ earth.OMEGA_IE_SKEW
 
 
 MUTATIONS = [
@@ -288,10 +289,12 @@ def test_layouts():
     assert ext == E.StateLayout(E.NAV15.blocks + (("clk", 2),))
     H = np.zeros((3, 15))
     H[:, E.NAV15["dx_e"]] = np.eye(3)
-    assert H[:, :3].trace() == 3.0
+    np.testing.assert_array_equal(np.flatnonzero(H.any(axis=0)), [0, 1, 2])  # dx_e first
     P = np.zeros((15, 15))
     E.NAV15.block(P, "dv_e", "psi_e")[...] = 1.0
-    assert P[3:6, 6:9].sum() == 9.0 and P.sum() == 9.0
+    np.testing.assert_array_equal(np.flatnonzero(P.any(axis=1)), [3, 4, 5])
+    np.testing.assert_array_equal(np.flatnonzero(P.any(axis=0)), [6, 7, 8])
+    assert P.sum() == 9.0
     x = E.GRAV18.pack(dv_e=[1.0, 2.0, 3.0], dg_e=[4.0, 5.0, 6.0])
     parts = E.GRAV18.unpack(x)
     np.testing.assert_array_equal(parts["dv_e"], [1.0, 2.0, 3.0])
@@ -324,13 +327,15 @@ def test_extended_layout_leaves_new_block_zero():
     args = (n.r_e[:5], n.C_pe[:5], DV_P[:5] / DT[:5, None])
     F_ext = E.F_matrix(ext, *args, IMU, GRAVITY)
     F = E.F_matrix(E.GRAV18, *args, IMU, GRAVITY)
-    np.testing.assert_array_equal(F_ext[:, :18, :18], F)
-    assert not F_ext[:, 18:].any() and not F_ext[:, :, 18:].any()
+    clk = ext["clk"]
+    core = np.r_[tuple(ext[b] for b in E.GRAV18.names)]
+    np.testing.assert_array_equal(F_ext[:, core][:, :, core], F)
+    assert not F_ext[:, clk].any() and not F_ext[:, :, clk].any()
     G_ext, Qc_ext = E.noise_input(ext, n.C_pe[:5], IMU, GRAVITY)
     G, Qc = E.noise_input(E.GRAV18, n.C_pe[:5], IMU, GRAVITY)
-    np.testing.assert_array_equal(G_ext[:, :18], G)
+    np.testing.assert_array_equal(G_ext[:, core], G)
     np.testing.assert_array_equal(Qc_ext, Qc)
-    assert not G_ext[:, 18:].any()
+    assert not G_ext[:, clk].any()
 
 
 # --- the builders -----------------------------------------------------------------
@@ -365,8 +370,9 @@ def test_F_blocks_and_batching():
 def test_noise_input_psd():
     G, Qc = E.noise_input(E.GRAV18, STATE0.C_pe, TACTICAL, GRAVITY)
     assert G.shape == (18, 15) and Qc.shape == (15,)
-    np.testing.assert_array_equal(G[3:6, 0:3], STATE0.C_pe)
-    np.testing.assert_array_equal(G[6:9, 3:6], -STATE0.C_pe)
+    L = E.GRAV18  # rows: states; columns: the noises w_a, w_w, w_ba, w_bw, w_g
+    np.testing.assert_array_equal(G[L["dv_e"], 0:3], STATE0.C_pe)
+    np.testing.assert_array_equal(G[L["psi_e"], 3:6], -STATE0.C_pe)
     np.testing.assert_allclose(Qc[:3], TACTICAL.accel_vrw**2)
     np.testing.assert_allclose(Qc[3:6], TACTICAL.gyro_arw**2)
     np.testing.assert_allclose(Qc[6:9], 2 * TACTICAL.accel_bias_sigma**2 / TACTICAL.accel_bias_tau)
@@ -374,8 +380,8 @@ def test_noise_input_psd():
     np.testing.assert_allclose(Qc[12:], 2 * GRAVITY.sigma**2 / GRAVITY.tau)
     # white noise of an orthonormal C_pe: isotropic in e, G Qc G^T = vrw^2 I
     Q = (G * Qc) @ G.T
-    np.testing.assert_allclose(Q[3:6, 3:6], TACTICAL.accel_vrw**2 * np.eye(3), rtol=1e-13,
-                               atol=1e-15 * TACTICAL.accel_vrw**2)
+    np.testing.assert_allclose(L.block(Q, "dv_e", "dv_e"), TACTICAL.accel_vrw**2 * np.eye(3),
+                               rtol=1e-13, atol=1e-15 * TACTICAL.accel_vrw**2)
     Gb, _ = E.noise_input(E.NAV15, nominal().C_pe[:7], TACTICAL)
     assert Gb.shape == (7, 15, 12)
 
@@ -540,6 +546,46 @@ def test_transition_over_batched_epochs_and_midpoints():
         mid = E.transition_over(E.GRAV18, 0.5 * (r[e, 1:] + r[e, :-1]),
                                 0.5 * (C[e, 1:] + C[e, :-1]), f[e], 1.0 / RATE, IMU, GRAVITY)
         np.testing.assert_allclose(mid.Phi, one.Phi, rtol=0, atol=1e-15)
+
+
+def test_transition_unchecked_is_the_kernel_of_transition_over():
+    """The same Phi and Qd from the midpoint states, bit for bit."""
+    n = nominal()
+    m = 12
+    r_mid = 0.5 * (n.r_e[1 : m + 1] + n.r_e[:m])
+    C_mid = 0.5 * (n.C_pe[1 : m + 1] + n.C_pe[:m])
+    f = DV_P[:m] / DT[:m, None]
+    checked = E.transition_over(E.GRAV18, n.r_e[: m + 1], n.C_pe[: m + 1], f, DT[:m], IMU,
+                                GRAVITY)
+    kernel = E.transition_unchecked(E.GRAV18, r_mid[None], C_mid[None], f[None], DT[None, :m],
+                                    IMU, GRAVITY)
+    np.testing.assert_array_equal(kernel.Phi[0], checked.Phi)
+    np.testing.assert_array_equal(kernel.Qd[0], checked.Qd)
+
+
+@pytest.mark.parametrize("layout", [E.NAV15, E.GRAV18, E.NAV21], ids=["NAV15", "GRAV18", "NAV21"])
+def test_sensor_sum_is_the_sum_of_the_sensor_blocks(layout):
+    """T @ x is da_p (+ da0_p) and T P T^T its covariance, cross-covariance included."""
+    rng = np.random.default_rng(2)
+    x = rng.normal(size=(4, layout.dim))
+    A = rng.normal(size=(layout.dim, layout.dim))
+    P = A @ A.T
+    for sensor, (gm, on) in E.SENSOR_BLOCKS.items():
+        T = layout.sensor_sum(sensor)
+        blocks = layout.sensor_blocks(sensor)
+        assert blocks == ((gm, on) if on in layout else (gm,))
+        total = x[:, layout[gm]] + (x[:, layout[on]] if on in layout else 0.0)
+        np.testing.assert_array_equal(layout.sensor_error(x, sensor), total)
+        np.testing.assert_allclose(x @ T.T, total, rtol=0, atol=1e-15)
+        cov = layout.block(P, gm, gm)
+        if on in layout:
+            cov = cov + layout.block(P, on, on) + layout.block(P, gm, on) + layout.block(P, on, gm)
+        np.testing.assert_allclose(T @ P @ T.T, cov, rtol=1e-14)
+    bare = E.StateLayout((("dx_e", 3), ("clk", 2)))
+    assert bare.sensor_blocks("gyro") == () and not bare.sensor_sum("gyro").any()
+    np.testing.assert_array_equal(bare.sensor_error(np.ones(bare.dim), "accel"), np.zeros(3))
+    with pytest.raises(ValueError, match="sensor"):
+        layout.sensor_sum("magnetometer")
 
 
 # --- Monte Carlo ------------------------------------------------------------------

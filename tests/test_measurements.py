@@ -48,7 +48,7 @@ from insgnss.measurements import (
     inject_error,
     wrap_angle,
 )
-from insgnss.strapdown import NavState
+from insgnss.strapdown import NavSeries, NavState
 
 EPS = np.finfo(float).eps
 W = earth.OMEGA_IE
@@ -417,6 +417,34 @@ def test_nhc_residual_is_lateral_and_vertical_body_velocity():
 
 
 # --- inject_error / correct_state round trip ------------------------------------------
+
+
+def test_correct_state_of_a_series_is_that_of_each_state():
+    """One function for a NavState and a NavSeries: the series is corrected state by
+    state (the attitude to rounding, 1e-15: the stacked Rodrigues sums |psi|^2 in
+    another order than the single-vector one)."""
+    rng = np.random.default_rng(4)
+    navs = [c.nav for c in CASES]
+    series = NavSeries(np.arange(len(navs), dtype=float), np.array([s.r_e for s in navs]),
+                       np.array([s.v_e for s in navs]), np.array([s.C_pe for s in navs]))
+    dx = rng.normal(size=(len(navs), GRAV18.dim)) * 1e-2
+    out = correct_state(series, dx, GRAV18)
+    assert isinstance(out, NavSeries)
+    for k, nav in enumerate(navs):
+        one = correct_state(nav, dx[k], GRAV18)
+        assert isinstance(one, NavState)
+        np.testing.assert_array_equal(out.r_e[k], one.r_e)
+        np.testing.assert_array_equal(out.v_e[k], one.v_e)
+        np.testing.assert_allclose(out.C_pe[k], one.C_pe, rtol=0, atol=1e-15)
+
+
+def test_only_zero_velocity_says_at_rest():
+    """The filter builds F with the specific force of rest after the measurements that
+    say so (their rest_tolerance_mps2), not after a kind it knows by name."""
+    assert ZeroVelocity(0.0).rest_tolerance_mps2 == 0.5
+    for m in (ZeroAngularRate(0.0), Heading(0.0), NonHolonomic(0.0),
+              GnssVelocity(0.0, np.zeros(3))):
+        assert m.rest_tolerance_mps2 is None
 
 
 @pytest.mark.parametrize("psi_size", [1e-3, 0.5])

@@ -204,7 +204,8 @@ def test_smoother_reduces_outage_error(drive):
     assert np.all(sm.sigma <= res.sigma * (1.0 + 1e-9) + 1e-15)
     # and they describe the smoothed errors: position NEES per epoch, mean near 3
     d = sm.solution.r_e - truth.r_e
-    nees = np.einsum("ki,kij,kj->k", d, np.linalg.inv(sm.P[:, :3, :3]), d)
+    pos = sm.layout["dx_e"]
+    nees = np.einsum("ki,kij,kj->k", d, np.linalg.inv(sm.P[:, pos, pos]), d)
     assert 1.5 < nees.mean() < 4.5
 
 
@@ -237,14 +238,14 @@ def test_closed_loop_smoother_equals_open_loop():
         res = kf.run(sc.t, sc.dtheta_p, sc.dv_p, sc.measurements, store_smoother=True)
         sm.append(smooth(res))
         nav.append(smooth_nav(res, sm[-1]))
-    sigma_r = sm[0].sigma[:, :3]
+    sigma_r = sm[0].block_sigma("dx_e")
     assert np.all(np.abs(sm[0].solution.r_e - sm[1].solution.r_e) < 0.05 * sigma_r)
     # at IMU rate too (the interpolation differs between the modes: closed loop adds
     # the prior error estimate, open loop's output already holds it)
     assert np.abs(nav[0].r_e - nav[1].r_e).max() < 0.05 * sigma_r.min()
     # velocity: the forward filters themselves differ by up to 0.1 sigma here (the
     # f x psi linearisation in the braking at 50 s); the smoothers by up to 0.25
-    sigma_v = sm[0].sigma[:, 3:6]
+    sigma_v = sm[0].block_sigma("dv_e")
     assert np.all(np.abs(sm[0].solution.v_e - sm[1].solution.v_e) < 0.3 * sigma_v)
 
 

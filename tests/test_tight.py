@@ -301,7 +301,9 @@ def test_initial_clock_linear_error_model(short_drive):
     # P0 from the linear model: the clock-position cross-covariance is J P
     P = np.diag(np.arange(1.0, lay.dim + 1))
     P0 = clock_covariance(P, off)
-    np.testing.assert_allclose(P0[lay["clk"], :15], off.J[:, :15] @ P[:15, :15], rtol=1e-12)
+    ins = np.r_[tuple(lay[b] for b in NAV15.names)]  # the INS blocks, without the clock
+    np.testing.assert_allclose(P0[lay["clk"]][:, ins], off.J[:, ins] @ P[np.ix_(ins, ins)],
+                               rtol=1e-12)
     np.linalg.cholesky(P0)
 
 
@@ -309,19 +311,25 @@ def test_initial_clock_linear_error_model(short_drive):
 
 
 def _nav_errors(res: ekf.FilterResult, traj) -> tuple[np.ndarray, np.ndarray]:
+    """True navigation errors (m, dim) in the result's layout (other blocks zero), and P."""
     truth = traj.states(res.t_epoch)
     sol = res.solution_epoch
+    lay = res.layout
+    e = np.zeros((len(res.t_epoch), lay.dim))
+    e[:, lay["dx_e"]] = sol.r_e - truth.r_e
+    e[:, lay["dv_e"]] = sol.v_e - truth.v_e
     # C_est = exp(-[psi x]) C_true  ->  psi = -rotvec(C_est C_true^T)
-    psi = -dcm_to_rotvec(sol.C_pe @ np.swapaxes(truth.C_pe, 1, 2))
-    return np.hstack([sol.r_e - truth.r_e, sol.v_e - truth.v_e, psi]), res.smoother["P_post"]
+    e[:, lay["psi_e"]] = -dcm_to_rotvec(sol.C_pe @ np.swapaxes(truth.C_pe, 1, 2))
+    return e, res.smoother.P_post
 
 
 def _start(sc, seed: int) -> NavState:
     cfg = ekf.FilterConfig(INDUSTRIAL, layout=NAV15, initial=INITIAL)
     P0 = ekf.initial_covariance(sc.truth0, cfg)
-    dx0 = np.zeros(15)
-    dx0[:9] = np.linalg.cholesky(P0[:9, :9]) @ np.random.default_rng(10_000 + seed
-                                                                       ).standard_normal(9)
+    nav = np.r_[NAV15["dx_e"], NAV15["dv_e"], NAV15["psi_e"]]
+    dx0 = np.zeros(NAV15.dim)
+    dx0[nav] = np.linalg.cholesky(P0[np.ix_(nav, nav)]) @ np.random.default_rng(
+        10_000 + seed).standard_normal(len(nav))
     return inject_error(sc.truth0, dx0, NAV15)
 
 
@@ -384,7 +392,8 @@ def test_premise_six_or_more_satellites(monte_carlo):
 
 
 def _rms(monte_carlo, kind: str) -> float:
-    e = np.concatenate([r["err"][kind][0][r[kind].t_epoch >= 20.0, :3] for r in monte_carlo])
+    e = np.concatenate([r["err"][kind][0][r[kind].t_epoch >= 20.0][:, r[kind].layout["dx_e"]]
+                        for r in monte_carlo])
     return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
 
 
@@ -399,20 +408,21 @@ def test_tight_at_least_as_accurate_as_loose(monte_carlo):
     assert 0.3 < _rms(monte_carlo, "tight") < 1.5  # m: 1 m zenith noise, PDOP ~2, 1 Hz + IMU
 
 
-def _anees(monte_carlo, kind: str, block: slice) -> tuple[float, tuple[float, float]]:
-    """Average NEES over runs and checkpoints every 30 s (well apart: roughly
-    independent), with the 95 % interval chi2(3 m) / m of its m samples."""
+def _anees(monte_carlo, kind: str, block: str) -> tuple[float, tuple[float, float]]:
+    """Average NEES of one block over runs and checkpoints every 30 s (well apart:
+    roughly independent), with the 95 % interval chi2(3 m) / m of its m samples."""
     vals = []
     for r in monte_carlo:
         t = r[kind].t_epoch
+        s = r[kind].layout[block]
         e, P = r["err"][kind]
         for k in np.flatnonzero(np.isclose(np.mod(t, 30.0), 0.0, atol=1e-6) & (t >= 30.0)):
-            vals.append(e[k, block] @ np.linalg.solve(P[k, block, block], e[k, block]))
+            vals.append(e[k, s] @ np.linalg.solve(P[k, s, s], e[k, s]))
     m = len(vals)
     return float(np.mean(vals)), (chi2.ppf(0.025, 3 * m) / m, chi2.ppf(0.975, 3 * m) / m)
 
 
-BLOCKS = {"position": slice(0, 3), "velocity": slice(3, 6), "attitude": slice(6, 9)}
+BLOCKS = {"position": "dx_e", "velocity": "dv_e", "attitude": "psi_e"}
 
 
 @pytest.mark.slow
@@ -478,11 +488,12 @@ def test_two_satellites(two_satellites, trajectory):
         assert (ts.obs.n_visible[~inside] >= 6).all()
         for kind, res in (("loose", res_l), ("tight", res_t)):
             e, P = _nav_errors(res, trajectory)
+            pos = res.layout["dx_e"]
             w = (res.t_epoch >= TWO[0]) & (res.t_epoch <= TWO[1])
-            sq[kind].append(np.sum(e[w, :3] ** 2, axis=1))
+            sq[kind].append(np.sum(e[w][:, pos] ** 2, axis=1))
             if kind == "tight":  # each ECEF axis inside its 3 sigma at every epoch
-                sig = np.sqrt(np.diagonal(P[w, :3, :3], axis1=1, axis2=2))
-                assert np.all(np.abs(e[w, :3]) <= 3.0 * sig)
+                sig = np.sqrt(np.diagonal(P[w][:, pos, pos], axis1=1, axis2=2))
+                assert np.all(np.abs(e[w][:, pos]) <= 3.0 * sig)
         assert len(res_t.innovations["pseudorange"].t) > 0
     rms = {k: float(np.sqrt(np.mean(np.concatenate(v)))) for k, v in sq.items()}
     assert rms["loose"] >= 3.0 * rms["tight"], rms
@@ -513,7 +524,8 @@ def test_twenty_states_with_gravity(short_drive, trajectory):
 
 def test_open_loop_agrees_with_closed_loop(trajectory):
     """Tactical IMU, 60 s: the free solution stays linear, so both modes must agree
-    (position to 5 %, clock to 0.1 m); open loop carries the clock drift in x."""
+    (position to 5 %, clock to 0.1 m). Open loop never corrects the nominal clock: its
+    estimate is the nominal minus the error in x, as closed loop's."""
     from insgnss.imu import TACTICAL
 
     ts = drive_scenario(60.0, TACTICAL, imu_rate_hz=RATE, rng=3, trajectory=trajectory)

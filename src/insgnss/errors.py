@@ -41,7 +41,8 @@ the state vector and every builder indexes through it.
   ``E[w w^T] = diag(Qc) delta(t)``;
 - :func:`discretize`: ``Phi`` and ``Qd`` over one interval (Van Loan or series);
 - :func:`propagate`: the product of sub-interval transitions, ``Qd`` accumulated;
-- :func:`transition_over`: all three along a trajectory, vectorised.
+- :func:`transition_over`: all three along a trajectory, vectorised
+  (:func:`transition_unchecked`: its kernel without input checks, for the filter).
 """
 
 from __future__ import annotations
@@ -58,10 +59,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import earth
 from ._validate import as_array, positive, warn
+from .attitude import skew
 from .imu import MGAL, ImuSpec
 
 __all__ = [
     "KNOWN_BLOCKS",
+    "SENSOR_BLOCKS",
     "StateLayout",
     "NAV15",
     "GRAV18",
@@ -75,6 +78,7 @@ __all__ = [
     "discretize",
     "propagate",
     "transition_over",
+    "transition_unchecked",
 ]
 
 _I3 = np.eye(3)
@@ -86,6 +90,12 @@ _OMEGA2 = _OMEGA @ _OMEGA
 #: and columns zero, and the module that introduces them fills them in.
 KNOWN_BLOCKS: Mapping[str, int] = MappingProxyType(
     {"dx_e": 3, "dv_e": 3, "psi_e": 3, "da_p": 3, "dw_p": 3, "dg_e": 3, "da0_p": 3, "dw0_p": 3}
+)
+
+#: The blocks whose sum is the total error of each sensor triad: the Gauss-Markov
+#: state of (6.3) and the random-constant turn-on state of :func:`with_turn_on`.
+SENSOR_BLOCKS: Mapping[str, tuple[str, str]] = MappingProxyType(
+    {"accel": ("da_p", "da0_p"), "gyro": ("dw_p", "dw0_p")}
 )
 
 
@@ -217,6 +227,67 @@ class StateLayout:
         """Split ``x`` (..., dim) into a dict of its blocks (..., size)."""
         arr = as_array(x, "x", (-1, self.dim), finite=False)
         return {name: arr[..., sl] for name, sl in self._slices.items()}
+
+    def sensor_blocks(self, sensor: str) -> tuple[str, ...]:
+        """The blocks of this layout that make up the total error of a sensor triad.
+
+        Parameters
+        ----------
+        sensor : {"accel", "gyro"}
+
+        Returns
+        -------
+        tuple of str
+            Those of :data:`SENSOR_BLOCKS` ``[sensor]`` present, in that order
+            (``("da_p",)`` for NAV15, ``("da_p", "da0_p")`` with turn-on states).
+
+        Examples
+        --------
+        >>> NAV21.sensor_blocks("gyro")
+        ('dw_p', 'dw0_p')
+        """
+        try:
+            blocks = SENSOR_BLOCKS[sensor]
+        except KeyError:
+            raise ValueError(
+                f"Expected `sensor` to be one of {tuple(SENSOR_BLOCKS)}, got {sensor!r}"
+            ) from None
+        return tuple(b for b in blocks if b in self._slices)
+
+    def sensor_sum(self, sensor: str) -> NDArray[np.float64]:
+        """Selection matrix ``T`` (3, dim) of a sensor's total error.
+
+        ``T @ x`` is the total error (e.g. ``da_p + da0_p``) and ``T P T^T`` its
+        covariance, correlations of the blocks included. Zero if the layout has
+        none of the sensor's blocks.
+
+        Examples
+        --------
+        >>> T = NAV21.sensor_sum("accel")
+        >>> T.shape, float(T.sum())
+        ((3, 21), 6.0)
+        """
+        T = np.zeros((3, self.dim))
+        for b in self.sensor_blocks(sensor):
+            T[:, self[b]] = _I3
+        return T
+
+    def sensor_error(self, x: NDArray, sensor: str) -> NDArray[np.float64]:
+        """The total error of a sensor triad in a state ``x`` (..., dim): (..., 3).
+
+        The sum of the blocks of :meth:`sensor_blocks` (the same as
+        ``x @ sensor_sum(sensor).T``, by slices); zero if there are none.
+
+        Examples
+        --------
+        >>> x = NAV21.pack(dw_p=[1.0, 0.0, 0.0], dw0_p=[0.5, 0.0, 0.0])
+        >>> NAV21.sensor_error(x, "gyro")
+        array([1.5, 0. , 0. ])
+        """
+        total = np.zeros(x.shape[:-1] + (3,))
+        for b in self.sensor_blocks(sensor):
+            total = total + x[..., self[b]]
+        return total
 
 
 #: The 15-state navigation layout of (6.5): position, velocity, attitude error,
@@ -426,16 +497,6 @@ def _betas(imu: ImuSpec | None, gravity: GravitySpec | None) -> tuple[float, flo
     return beta_a, beta_w, beta_g
 
 
-def _skew_into(out: NDArray, v: NDArray) -> None:
-    """Write ``[v x]`` into the (..., 3, 3) view ``out`` (which is zero)."""
-    out[..., 0, 1] = -v[..., 2]
-    out[..., 0, 2] = v[..., 1]
-    out[..., 1, 0] = v[..., 2]
-    out[..., 1, 2] = -v[..., 0]
-    out[..., 2, 0] = -v[..., 1]
-    out[..., 2, 1] = v[..., 0]
-
-
 def _F(
     layout: StateLayout,
     r_e: NDArray,
@@ -468,7 +529,7 @@ def _F(
         F[..., v, v] = -2.0 * _OMEGA
         if p is not None:
             a_e = np.einsum("...ij,...j->...i", C_pe, f_p)
-            _skew_into(F[..., v, p], a_e)  # A_e = [a_e x]
+            F[..., v, p] = skew(a_e)  # A_e = [a_e x]
         if a is not None:
             F[..., v, a] = C_pe
         if g is not None:
@@ -576,7 +637,7 @@ def _noise(
     layout: StateLayout, C_pe: NDArray, imu: ImuSpec | None, gravity: GravitySpec | None
 ) -> NoiseInput:
     s = layout.slices
-    cols: list[tuple[slice, object, float]] = []  # (rows, matrix, psd)
+    cols: list[tuple[slice, NDArray, float]] = []  # (rows, matrix, psd)
     if imu is not None:
         if "dv_e" in s:
             cols.append((s["dv_e"], C_pe, imu.accel_vrw**2))
@@ -867,10 +928,8 @@ def propagate(
     >>> propagate(Phi, Qd)
     Discrete(Phi=array([[0.25]]), Qd=array([[1.25]]))
     """
-    P = as_array(np.asarray(Phi) if isinstance(Phi, (list, tuple)) else Phi, "Phi",
-                 (-1, None, None, None))
-    Q = as_array(np.asarray(Qd) if isinstance(Qd, (list, tuple)) else Qd, "Qd",
-                 (-1, None, None, None))
+    P = as_array(np.asarray(Phi), "Phi", (-1, None, None, None))
+    Q = as_array(np.asarray(Qd), "Qd", (-1, None, None, None))
     if P.shape != Q.shape or P.shape[-1] != P.shape[-2] or P.shape[-3] < 1:
         raise ValueError(
             f"Expected `Phi` and `Qd` of the same shape (..., m, n, n) with m >= 1, "
@@ -975,8 +1034,8 @@ def transition_over(
     C = np.broadcast_to(C, lead + (m, 3, 3)).reshape(n_batch, m, 3, 3)
     f = np.broadcast_to(f, lead + (m, 3)).reshape(n_batch, m, 3)
     dt = np.broadcast_to(dt, lead + (m,)).reshape(n_batch, m)
-    Phi, Qd = _transition(layout, r, C, f, dt, _betas(imu, gravity), imu, gravity,
-                          bool(include_gamma), int(order))
+    Phi, Qd = transition_unchecked(layout, r, C, f, dt, imu, gravity, bool(include_gamma),
+                                   int(order))
     return Discrete(Phi.reshape(lead + Phi.shape[-2:]), Qd.reshape(lead + Qd.shape[-2:]))
 
 
@@ -985,27 +1044,55 @@ def transition_over(
 _CHUNK = 256
 
 
-def _transition(
+def transition_unchecked(
     layout: StateLayout,
-    r: NDArray,
-    C: NDArray,
-    f: NDArray,
+    r_e: NDArray,
+    C_pe: NDArray,
+    f_p: NDArray,
     dt: NDArray,
-    betas: tuple[float, float, float],
     imu: ImuSpec | None,
-    gravity: GravitySpec | None,
-    include_gamma: bool,
-    order: int,
+    gravity: GravitySpec | None = None,
+    include_gamma: bool = True,
+    order: int = 5,
 ) -> Discrete:
-    """transition_over on validated (B, m, ...) arrays, in chunks of about _CHUNK sub-intervals."""
-    n_batch, m = f.shape[:2]
+    """The kernel of :func:`transition_over`, without its input checks.
+
+    For callers that made the states themselves (the filter): ``B`` intervals
+    of ``m`` sub-intervals each, given by their *midpoint* states, already
+    valid (ECEF positions, rotation matrices, ``dt > 0``, ``order >= 1``, an
+    ``imu`` and ``gravity`` as the layout requires). Each sub-interval is
+    discretised by the series of :func:`discretize` (in chunks of about
+    ``_CHUNK`` sub-intervals at once) and the sub-intervals of each interval
+    are composed as by :func:`propagate`.
+
+    Parameters
+    ----------
+    layout : StateLayout
+    r_e : ndarray, shape (B, m, 3)
+        Midpoint ECEF positions [m].
+    C_pe : ndarray, shape (B, m, 3, 3)
+        Midpoint attitudes, platform to e (means of two rotations are fine).
+    f_p : ndarray, shape (B, m, 3)
+        Mean specific force of each sub-interval, platform axes [m/s^2].
+    dt : ndarray, shape (B, m)
+        Sub-interval lengths [s].
+    imu, gravity, include_gamma, order
+        As for :func:`transition_over`.
+
+    Returns
+    -------
+    Discrete
+        ``Phi``, ``Qd`` of shape (B, dim, dim).
+    """
+    n_batch, m = f_p.shape[:2]
+    betas = _betas(imu, gravity)
     gradient = None
     if include_gamma and "dx_e" in layout and "dv_e" in layout:
-        gradient = earth.gravity_gradient_e(r)  # one call for all: its cost is per call
+        gradient = earth.gravity_gradient_e(r_e)  # one call for all: its cost is per call
 
     def piece(b: slice, k: slice) -> Discrete:
-        G, Qc = _noise(layout, C[b, k], imu, gravity)
-        F = _F(layout, r[b, k], C[b, k], f[b, k], betas, include_gamma,
+        G, Qc = _noise(layout, C_pe[b, k], imu, gravity)
+        F = _F(layout, r_e[b, k], C_pe[b, k], f_p[b, k], betas, include_gamma,
                None if gradient is None else gradient[b, k])
         return _compose(*_series(F, (G * Qc) @ np.swapaxes(G, -1, -2), dt[b, k], order))
 

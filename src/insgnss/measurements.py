@@ -26,7 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import ClassVar, NamedTuple
+from typing import ClassVar, NamedTuple, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -35,9 +35,10 @@ from . import earth
 from ._validate import as_array, positive
 from .attitude import cross, rodrigues, rotvec_to_dcm, skew
 from .errors import StateLayout
-from .strapdown import NavState
+from .strapdown import NavSeries, NavState
 
 __all__ = [
+    "TIME_TOLERANCE_S",
     "Linearised",
     "Measurement",
     "GnssPosition",
@@ -54,6 +55,11 @@ __all__ = [
 
 _I3 = np.eye(3)
 
+#: Two times closer than this [s] are the same instant: a measurement applies at the
+#: filter's time, an event at an IMU sample. One microsecond: four times the float
+#: resolution of GPS seconds (2.4e-7 s at 1.4e9 s), far below any IMU interval.
+TIME_TOLERANCE_S = 1e-6
+
 
 class Linearised(NamedTuple):
     """A measurement linearised about the computed state.
@@ -64,11 +70,6 @@ class Linearised(NamedTuple):
     z: NDArray[np.float64]
     H: NDArray[np.float64]
     R: NDArray[np.float64]
-
-
-def _gyro_blocks(layout: StateLayout) -> list[str]:
-    """The gyro-error blocks of a layout (Gauss-Markov and turn-on)."""
-    return [b for b in ("dw_p", "dw0_p") if b in layout.names]
 
 
 def wrap_angle(a: ArrayLike) -> NDArray[np.float64]:
@@ -93,14 +94,51 @@ def inject_error(nav: NavState, dx: ArrayLike, layout: StateLayout) -> NavState:
     )
 
 
-def correct_state(nav: NavState, dx: NDArray, layout: StateLayout) -> NavState:
-    """Remove an estimated error ``dx`` from a computed state (inverse of :func:`inject_error`)."""
-    return NavState.unchecked(
-        nav.t,
-        nav.r_e - dx[layout["dx_e"]],
-        nav.v_e - dx[layout["dv_e"]],
-        rodrigues(dx[layout["psi_e"]]) @ nav.C_pe,
-    )
+@overload
+def correct_state(nav: NavState, dx: NDArray, layout: StateLayout) -> NavState: ...
+
+
+@overload
+def correct_state(nav: NavSeries, dx: NDArray, layout: StateLayout) -> NavSeries: ...
+
+
+def correct_state(
+    nav: NavState | NavSeries, dx: NDArray, layout: StateLayout
+) -> NavState | NavSeries:
+    """Remove an estimated error from a computed state or series (inverse of :func:`inject_error`).
+
+    ``r_e - dx_e``, ``v_e - dv_e``, ``C_pe = exp([psi_e x]) C_pe``. Not validated
+    (the filter and the smoother call it on their own arrays).
+
+    Parameters
+    ----------
+    nav : NavState or NavSeries
+        The computed state, or ``n`` of them.
+    dx : ndarray, shape (dim,) for a NavState, (n, dim) for a NavSeries
+        Estimated error state, computed minus true (:mod:`insgnss.errors`).
+    layout : StateLayout
+        Layout of ``dx``; its ``dx_e``, ``dv_e`` and ``psi_e`` blocks are used.
+
+    Returns
+    -------
+    NavState or NavSeries
+        Of the same kind as ``nav``, at the same time(s).
+
+    Examples
+    --------
+    >>> from insgnss.errors import NAV15
+    >>> nav = NavState.from_geodetic(0.0, 0.8, 0.2, 100.0)
+    >>> dx = NAV15.pack(dx_e=[1.0, 0.0, 0.0], psi_e=[0.0, 0.0, 1e-3])
+    >>> back = correct_state(inject_error(nav, dx, NAV15), dx, NAV15)
+    >>> bool(np.allclose(back.r_e, nav.r_e) and np.allclose(back.C_pe, nav.C_pe))
+    True
+    """
+    r_e = nav.r_e - dx[..., layout["dx_e"]]
+    v_e = nav.v_e - dx[..., layout["dv_e"]]
+    C_pe = rodrigues(dx[..., layout["psi_e"]]) @ nav.C_pe
+    if isinstance(nav, NavState):
+        return NavState.unchecked(nav.t, r_e, v_e, C_pe)
+    return NavSeries(nav.t, r_e, v_e, C_pe)
 
 
 def _cov(value: ArrayLike, name: str, m: int) -> NDArray[np.float64]:
@@ -125,9 +163,27 @@ def _cov(value: ArrayLike, name: str, m: int) -> NDArray[np.float64]:
 
 @dataclass(frozen=True)
 class Measurement:
-    """Base class. Subclasses define ``kind``, :meth:`predict`, :meth:`jacobian`."""
+    """Base class. Subclasses define ``kind``, :meth:`predict`, :meth:`jacobian`.
+
+    Attributes
+    ----------
+    t : float
+        Time [s] on the filter's time axis.
+    kind : str (class attribute)
+        Name of the measurement type: the key of its gate probability
+        (``FilterConfig.gates``) and of its innovation record.
+    rest_tolerance_mps2 : float or None (class attribute)
+        Set by measurements that, once accepted, say the vehicle is at rest at
+        ``t`` (:class:`ZeroVelocity`). The covariance propagation that starts at
+        ``t`` then builds ``F`` (its ``A_e = [C_pe f_p x]`` block) with the
+        specific force of rest, minus gravity, which is known without sensor
+        noise, in each sub-step whose measured mean specific force is within
+        this many m/s^2 of it (the vehicle may start to move before the next
+        event). None (default): ``F`` uses the measured specific force.
+    """
 
     kind: ClassVar[str] = "measurement"
+    rest_tolerance_mps2: ClassVar[float | None] = None
     t: float
 
     def __post_init__(self) -> None:
@@ -282,7 +338,7 @@ class GnssVelocity(Measurement):
             skew(nav.C_pe @ cross(omega_ip_p, self.lever_arm_p))
             - earth.OMEGA_IE_SKEW @ skew(l_e)
         )
-        for block in _gyro_blocks(layout):
+        for block in layout.sensor_blocks("gyro"):
             H[:, layout[block]] = -nav.C_pe @ skew(self.lever_arm_p)
         return H
 
@@ -293,9 +349,13 @@ class GnssVelocity(Measurement):
 
 @dataclass(frozen=True)
 class ZeroVelocity(Measurement):
-    """Zero velocity (ZUPT): ``h = v_e``, ``y = 0``; ``sigma_mps`` per e-axis."""
+    """Zero velocity (ZUPT): ``h = v_e``, ``y = 0``; ``sigma_mps`` per e-axis.
+
+    Says the vehicle is at rest (:attr:`Measurement.rest_tolerance_mps2` 0.5 m/s^2).
+    """
 
     kind: ClassVar[str] = "zupt"
+    rest_tolerance_mps2: ClassVar[float | None] = 0.5
     sigma_mps: float = 0.01
 
     def __post_init__(self) -> None:
@@ -346,7 +406,7 @@ class ZeroAngularRate(Measurement):
     def jacobian(self, nav: NavState, omega_ip_p: NDArray, layout: StateLayout) -> NDArray:
         H = np.zeros((3, layout.dim))
         H[:, layout["psi_e"]] = nav.C_pe.T @ earth.OMEGA_IE_SKEW
-        for block in _gyro_blocks(layout):
+        for block in layout.sensor_blocks("gyro"):
             H[:, layout[block]] = _I3
         return H
 
@@ -485,6 +545,6 @@ class NonHolonomic(Measurement):
         H[:, layout["dv_e"]] = M
         L = skew(self.lever_arm_p)
         H[:, layout["psi_e"]] = -M @ skew(nav.v_e) - R @ L @ nav.C_pe.T @ earth.OMEGA_IE_SKEW
-        for block in _gyro_blocks(layout):
+        for block in layout.sensor_blocks("gyro"):
             H[:, layout[block]] = -R @ L
         return H

@@ -71,9 +71,9 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
 from ._validate import NumericalWarning, as_array
-from .attitude import rotvec_to_dcm
-from .ekf import FilterResult
 from .errors import StateLayout
+from .measurements import TIME_TOLERANCE_S, correct_state
+from .results import FilterResult, SmootherRecords
 from .strapdown import NavSeries
 
 __all__ = ["SmootherWarning", "SmoothedResult", "rts_backward", "smooth", "smooth_nav"]
@@ -194,7 +194,7 @@ class SmoothedResult:
         return self.sigma[:, self.layout[name]]
 
 
-def _records(result: FilterResult) -> dict[str, NDArray]:
+def _records(result: FilterResult) -> SmootherRecords:
     if not isinstance(result, FilterResult):
         raise TypeError(f"Expected a FilterResult, got {type(result).__name__}")
     if result.smoother is None:
@@ -229,21 +229,18 @@ def smooth(result: FilterResult) -> SmoothedResult:
     """
     rec = _records(result)
     lay = result.layout
-    s, P_s, n_pinv = rts_backward(rec["P_prior"], rec["P_post"], rec["Phi"], rec["dx"])
-    nav = _correct_series(result.solution_epoch, s, lay)
-    # total sensor errors: the Gauss-Markov and (if present) turn-on blocks
-    da = result.accel_error + sum(s[:, lay[b]] for b in ("da_p", "da0_p") if b in lay.names)
-    dw = result.gyro_error + sum(s[:, lay[b]] for b in ("dw_p", "dw0_p") if b in lay.names)
+    s, P_s, n_pinv = rts_backward(rec.P_prior, rec.P_post, rec.Phi, rec.dx)
+    nav = correct_state(result.solution_epoch, s, lay)
     sig = np.sqrt(np.maximum(np.einsum("kii->ki", P_s), 0.0))
     return SmoothedResult(
         t=result.t_epoch.copy(),
         correction=s,
-        x=rec["x_post"] + s,
+        x=rec.x_post + s,
         P=P_s,
         sigma=sig,
         solution=nav,
-        accel_error=np.asarray(da, dtype=float),
-        gyro_error=np.asarray(dw, dtype=float),
+        accel_error=result.accel_error + lay.sensor_error(s, "accel"),
+        gyro_error=result.gyro_error + lay.sensor_error(s, "gyro"),
         layout=lay,
         n_pinv=n_pinv,
     )
@@ -273,13 +270,13 @@ def smooth_nav(result: FilterResult, smoothed: SmoothedResult) -> NavSeries:
     s = smoothed.correction
     te = result.t_epoch
     closed = result.closed_loop
-    start = s + (rec["x_post"] if closed else 0.0)
-    end = s + rec["dx"] + (rec["x_prior"] if closed else 0.0)
+    start = s + (rec.x_post if closed else 0.0)
+    end = s + rec.dx + (rec.x_prior if closed else 0.0)
     nav = result.nav
     t = nav.t
     k1 = np.searchsorted(te, t, side="left")  # first record at or after t
     k1c = np.minimum(k1, len(te) - 1)
-    at_record = (k1 < len(te)) & (np.abs(te[k1c] - t) < 1e-9)
+    at_record = (k1 < len(te)) & (np.abs(te[k1c] - t) <= TIME_TOLERANCE_S)
     corr = np.empty((len(t), lay.dim))
     inside = (~at_record) & (k1 > 0) & (k1 < len(te))
     k = k1[inside]
@@ -289,14 +286,4 @@ def smooth_nav(result: FilterResult, smoothed: SmoothedResult) -> NavSeries:
     corr[(~at_record) & (k1 == 0)] = end[0]
     after = (~at_record) & (k1 >= len(te))
     corr[after] = s[-1]
-    return _correct_series(nav, corr, lay)
-
-
-def _correct_series(nav: NavSeries, dx: NDArray, layout: StateLayout) -> NavSeries:
-    """:func:`insgnss.measurements.correct_state` for every state of a series."""
-    return NavSeries(
-        nav.t,
-        nav.r_e - dx[:, layout["dx_e"]],
-        nav.v_e - dx[:, layout["dv_e"]],
-        rotvec_to_dcm(dx[:, layout["psi_e"]]) @ nav.C_pe,
-    )
+    return correct_state(nav, corr, lay)

@@ -59,17 +59,19 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import ClassVar, Literal
+from types import MappingProxyType
+from typing import Any, ClassVar, Literal, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import earth
 from .._validate import as_array, positive
+from ..attitude import cross
 from ..ekf import AuxModel, ErrorStateEKF, FilterConfig, InitialSigmas, initial_covariance
 from ..errors import GRAV18, NAV15, StateLayout
 from ..imu import ImuSpec
-from ..measurements import Linearised, Measurement
+from ..measurements import TIME_TOLERANCE_S, Linearised, Measurement
 from ..strapdown import NavState
 from .observables import GnssObservables, usable_columns
 from .satellites import (
@@ -110,15 +112,14 @@ TIGHT17 = NAV15.extended(CLOCK_BLOCK, 2)
 TIGHT20 = GRAV18.extended(CLOCK_BLOCK, 2)
 
 
-#: Gate probabilities of the tightly coupled kinds, for ``FilterConfig(gates=...)``
-#: (the filter's defaults do not know these kinds and would not gate them).
-TIGHT_GATES: Mapping[str, float] = {"pseudorange": 0.9999, "range_rate": 0.9999}
+#: Gate probabilities of the tightly coupled kinds that :func:`tight_filter` applies
+#: unless told otherwise (the same as the filter's defaults,
+#: :data:`insgnss.gating.DEFAULT_GATES`; stated here as the tight filter's own).
+TIGHT_GATES: Mapping[str, float] = MappingProxyType({"pseudorange": 0.9999,
+                                                    "range_rate": 0.9999})
 
 
 _W_IE = float(earth.OMEGA_IE)  # Earth rate of the strapdown (antenna velocity) [rad/s]
-
-
-_GYRO_BLOCKS = ("dw_p", "dw0_p")
 
 
 @dataclass(frozen=True)
@@ -241,16 +242,10 @@ def _clock_slice(layout: StateLayout, block: str) -> slice:
     return sl
 
 
-def _cross3(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:
-    """Cross product of two 3-vectors as Python floats."""
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+_M = TypeVar("_M", bound=Measurement)
 
 
-def _neg(a: Sequence[float]) -> tuple[float, float, float]:
-    return (-a[0], -a[1], -a[2])
-
-
-def _unchecked(cls: type, **fields: object):
+def _unchecked(cls: type[_M], **fields: object) -> _M:
     """An instance of a frozen dataclass with its fields set, skipping
     ``__post_init__`` (for values built and checked in bulk)."""
     obj = object.__new__(cls)
@@ -377,7 +372,7 @@ class Pseudorange(Measurement):
     def _fill(self, row: NDArray, nav: NavState, layout: StateLayout) -> float:
         l_e, u, rng = self._geometry(nav)
         row[layout["dx_e"]] = (-u[0], -u[1], -u[2])
-        row[layout["psi_e"]] = _neg(_cross3(u, l_e))  # -u^T [l_e x] = -(u x l_e)^T
+        row[layout["psi_e"]] = -cross(np.array(u), np.array(l_e))  # -u^T [l_e x] = -(u x l_e)^T
         row[_clock_slice(layout, self.block).start] = 1.0
         return rng
 
@@ -477,11 +472,10 @@ class RangeRate(Measurement):
         Python floats throughout (see :meth:`Pseudorange._geometry`)."""
         C = nav.C_pe.tolist()
         (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = C
-        l_p = self.lever_arm_p.tolist()
-        lx, ly, lz = l_p
+        lx, ly, lz = self.lever_arm_p.tolist()
         l_e = (c00 * lx + c01 * ly + c02 * lz, c10 * lx + c11 * ly + c12 * lz,
                c20 * lx + c21 * ly + c22 * lz)
-        wx, wy, wz = _cross3(omega_ip_p.tolist(), l_p)
+        wx, wy, wz = cross(omega_ip_p, self.lever_arm_p).tolist()
         wl_e = (c00 * wx + c01 * wy + c02 * wz, c10 * wx + c11 * wy + c12 * wz,
                 c20 * wx + c21 * wy + c22 * wz)
         W = _W_IE
@@ -501,7 +495,7 @@ class RangeRate(Measurement):
         k = 1.0 + uq / C_LIGHT
         s = self.sat_drift_mps
         f = 1.0 + s / C_LIGHT
-        if row is not None:
+        if row is not None and layout is not None:
             a = -f / k
             g_v = (a * u[0], a * u[1], a * u[2])
             b1 = -f / (k * rng)
@@ -511,17 +505,15 @@ class RangeRate(Measurement):
             row[layout["dv_e"]] = g_v
             # g_r [l_e x] + g_v [wl_e x] - (g_v Omega) [l_e x];  a^T [b x] = (a x b)^T
             g_om = (W * g_v[1], -W * g_v[0], 0.0)
-            p1, p2, p3 = _cross3(g_r, l_e), _cross3(g_v, wl_e), _cross3(g_om, l_e)
-            row[layout["psi_e"]] = (p1[0] + p2[0] - p3[0], p1[1] + p2[1] - p3[1],
-                                    p1[2] + p2[2] - p3[2])
+            p = cross(np.array([g_r, g_v, g_om]).T, np.array([l_e, wl_e, l_e]).T)
+            row[layout["psi_e"]] = p[:, 0] + p[:, 1] - p[:, 2]
             # -g_v C [l_p x] = -((C^T g_v) x l_p)^T
             gc = (c00 * g_v[0] + c10 * g_v[1] + c20 * g_v[2],
                   c01 * g_v[0] + c11 * g_v[1] + c21 * g_v[2],
                   c02 * g_v[0] + c12 * g_v[1] + c22 * g_v[2])
-            g_w = _neg(_cross3(gc, l_p))
-            for blk in _GYRO_BLOCKS:  # the Gauss-Markov and (if present) turn-on gyro errors
-                if blk in layout:
-                    row[layout[blk]] = g_w
+            g_w = -cross(np.array(gc), self.lever_arm_p)
+            for blk in layout.sensor_blocks("gyro"):  # Gauss-Markov and turn-on gyro errors
+                row[layout[blk]] = g_w
             row[_clock_slice(layout, self.block).start + 1] = 1.0
         return f * uw / k - s
 
@@ -753,8 +745,10 @@ def initial_clock(
         raise TypeError(f"Expected `nav` to be a NavState, got {type(nav).__name__}")
     w = nav.C_pe.T @ earth.OMEGA_IE_E if omega_ip_p is None else \
         as_array(omega_ip_p, "omega_ip_p", (3,))
-    prs = [m for m in measurements if isinstance(m, Pseudorange) and abs(m.t - nav.t) <= 1e-6]
-    rrs = [m for m in measurements if isinstance(m, RangeRate) and abs(m.t - nav.t) <= 1e-6]
+    prs = [m for m in measurements
+           if isinstance(m, Pseudorange) and abs(m.t - nav.t) <= TIME_TOLERANCE_S]
+    rrs = [m for m in measurements
+           if isinstance(m, RangeRate) and abs(m.t - nav.t) <= TIME_TOLERANCE_S]
     if not prs:
         raise ValueError(f"Expected at least one Pseudorange at t = {nav.t!r} to initialise "
                          "the clock, got none")
@@ -764,7 +758,8 @@ def initial_clock(
     J = np.zeros((2, layout.dim))
     est = np.zeros(2)
     var = np.zeros(2)
-    for i, group in enumerate((prs, rrs)):
+    groups: tuple[list[Pseudorange] | list[RangeRate], ...] = (prs, rrs)
+    for i, group in enumerate(groups):
         if not group:
             var[i] = sigma_drift_mps**2
             continue
@@ -796,12 +791,12 @@ def clock_covariance(P: ArrayLike, init: ClockInit) -> NDArray[np.float64]:
     """
     lay = init.layout
     sl = lay[init.block]
-    P = as_array(P, "P", (lay.dim, lay.dim)).copy()
-    P[sl, :] = 0.0
-    P[:, sl] = 0.0
+    P_ins = as_array(P, "P", (lay.dim, lay.dim)).copy()
+    P_ins[sl, :] = 0.0
+    P_ins[:, sl] = 0.0
     A = np.eye(lay.dim)
     A[sl, :] = init.J
-    P0 = A @ P @ A.T
+    P0 = A @ P_ins @ A.T
     P0[sl, sl] += np.diag(init.noise_var)
     return 0.5 * (P0 + P0.T)
 
@@ -816,7 +811,7 @@ def tight_filter(
     initial: InitialSigmas | None = None,
     gates: Mapping[str, float] | None = None,
     omega_ip_p: ArrayLike | None = None,
-    **config: object,
+    **config: Any,
 ) -> ErrorStateEKF:
     """An :class:`~insgnss.ekf.ErrorStateEKF` with the clock block, initialised.
 
@@ -829,9 +824,10 @@ def tight_filter(
     :data:`TIGHT_GATES`; further keywords go to :class:`~insgnss.ekf.FilterConfig`
     (``gravity``, ``closed_loop``, ``cov_step_s``, ...).
 
-    In open loop (``closed_loop=False``) the filter holds the aux nominal fixed,
-    so the nominal drift is set to zero and the initial drift goes into ``x`` as
-    the error ``-drift``; the clock estimate is then ``aux_nominal - x[clk]``.
+    In open loop (``closed_loop=False``) the filter propagates the nominal clock with
+    the clock model's ``Phi`` but never corrects it, and ``x[clk]`` holds the error
+    of that nominal as for every block; the clock estimate is then
+    ``aux_nominal - x[clk]``, in either mode.
 
     Examples
     --------
@@ -841,7 +837,7 @@ def tight_filter(
         raise ValueError("Expected the measurements of the first epoch, got none")
     block = getattr(first_epoch[0], "block", CLOCK_BLOCK)
     if layout is None:
-        layout = FilterConfig(imu).layout
+        layout = FilterConfig(imu).state_layout
     lay = layout if block in layout else layout.extended(block, 2)
     g = dict(TIGHT_GATES)
     if gates is not None:
@@ -855,14 +851,5 @@ def tight_filter(
     init = initial_clock(first_epoch, nav0, lay, P=P_base, omega_ip_p=omega_ip_p)
     aux = clock.aux_model(init.bias_m, init.drift_mps, init.sigma_bias_m, init.sigma_drift_mps,
                           block)
-    closed = bool(kwargs.get("closed_loop", True))
-    if not closed:
-        # open loop, the filter keeps the nominal fixed (it is propagated in closed
-        # loop only): a nominal drift would then be wrong by T * drift per step. So the
-        # nominal drift is zero and the drift estimate goes into x as an error, -drift.
-        aux = clock.aux_model(init.bias_m, 0.0, init.sigma_bias_m, init.sigma_drift_mps, block)
     cfg = FilterConfig(imu, layout=lay, gates=g, aux=(aux,), **kwargs)
-    kf = ErrorStateEKF(nav0, cfg, clock_covariance(P_base, init))
-    if not closed:
-        kf.x[lay[block]] = [0.0, -init.drift_mps]
-    return kf
+    return ErrorStateEKF(nav0, cfg, clock_covariance(P_base, init))

@@ -142,7 +142,7 @@ def gravity_output(est: FilterResult | SmoothedResult) -> GravityEstimate:
         if est.smoother is None:
             raise ValueError("Expected a FilterResult run with `store_smoother=True` "
                              "(the posterior covariances are needed)")
-        lay, x, P, nav = est.layout, est.x, est.smoother["P_post"], est.solution_epoch
+        lay, x, P, nav = est.layout, est.x, est.smoother.P_post, est.solution_epoch
     else:
         raise TypeError(f"Expected a FilterResult or SmoothedResult, got {type(est).__name__}")
     if "dg_e" not in lay.names:
