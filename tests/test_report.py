@@ -3,7 +3,8 @@
 A reference series is displaced by known NED position / velocity offsets and a
 known psi-angle, and the scoring must give them back: to float precision on
 ECEF coordinates (|r| ~ 6.4e6 m, eps * |r| ~ 1.4e-9 m, so 1e-8 m) and to
-1e-12 rad for the attitude.
+1e-12 rad for the attitude. The NED sigmas of the report and of the error plot
+are checked against a short filter run's full covariance.
 """
 
 from __future__ import annotations
@@ -22,7 +23,9 @@ from insgnss.analysis.report import (
     sigma_ned,
 )
 from insgnss.attitude import euler_to_dcm, rotvec_to_dcm
+from insgnss.ekf import ErrorStateEKF, FilterConfig
 from insgnss.errors import NAV15
+from insgnss.sim.scenarios import car_drive
 from insgnss.strapdown import NavSeries
 
 RNG = np.random.default_rng(7)
@@ -189,25 +192,51 @@ def test_bias_estimates_window_and_interpolation():
         bias_estimates(_fake_result(te, accel, gyro, sig), errs, 20.0, 30.0)
 
 
-def test_sigma_ned_exact_with_full_covariance_and_approximation_without():
-    ref = _truth(5)
-    C = ref.C_ne
-    s_n = np.array([0.5, 0.5, 1.0])  # NED sigmas: strongly correlated in e
-    P = np.zeros((5, 15, 15))
-    for blk in ("dx_e", "dv_e", "psi_e"):
-        sl = NAV15[blk]
-        P[:, sl, sl] = C @ np.diag(s_n**2) @ np.swapaxes(C, -1, -2)
-    sig = np.sqrt(np.einsum("nii->ni", P))
-    full = SimpleNamespace(layout=NAV15, solution_epoch=ref, t_epoch=ref.t, sigma=sig,
-                           smoother={"P_post": P})
-    _, sp, sv, sa = sigma_ned(full)
-    for s in (sp, sv, sa):
-        np.testing.assert_allclose(s, np.tile(s_n, (5, 1)), rtol=1e-12)
-    # without the covariance the correlations are dropped: the documented formula
-    diag_only = SimpleNamespace(layout=NAV15, solution_epoch=ref, t_epoch=ref.t, sigma=sig,
-                                smoother=None)
-    _, sp2, _, _ = sigma_ned(diag_only)
-    s_e = sig[:, NAV15["dx_e"]]
-    expect = np.sqrt(np.einsum("nji,nj->ni", C**2, s_e**2))
-    np.testing.assert_allclose(sp2, expect, rtol=1e-12)
-    assert not np.allclose(sp2, s_n, rtol=0.05)  # and it is not the right answer
+@pytest.fixture(scope="module")
+def short_run():
+    """60 s of the simulated car drive through the filter (GNSS every second)."""
+    sc = car_drive(60.0, rng=3)
+    kf = ErrorStateEKF(sc.truth0, FilterConfig(imu=sc.imu))
+    return sc, kf, kf.run(sc.t, sc.dtheta_p, sc.dv_p, sc.measurements)
+
+
+def test_sigma_ned_is_the_exact_rotation_of_the_covariance(short_run):
+    """report.sigma_ned gives the filter's record; at the last record (the filter's
+    final state) it is sqrt(diag(C_ne^T P C_ne)) of the full 3x3 blocks (the same
+    arithmetic: rtol 1e-12). The rotation of the e-frame sigmas without their
+    correlations, which it used to fall back to, is more than 30 % off here."""
+    _, kf, res = short_run
+    t, sp, sv, sa = sigma_ned(res)
+    np.testing.assert_array_equal(t, res.t_epoch)
+    np.testing.assert_array_equal(np.hstack([sp, sv, sa]), res.sigma_ned)
+    C, P, lay = kf.solution.C_ne, kf.P, kf.layout
+    assert t[-1] == kf.t
+    for s, block in zip((sp, sv, sa), ("dx_e", "dv_e", "psi_e"), strict=True):
+        exact = np.sqrt(np.diag(C.T @ P[lay[block], lay[block]] @ C))
+        np.testing.assert_allclose(s[-1], exact, rtol=1e-12)
+    C_ne = res.solution_epoch.C_ne
+    dropped = np.sqrt(np.einsum("nji,nj->ni", C_ne**2, res.block_sigma("dx_e") ** 2))
+    assert np.abs(dropped / sp - 1.0).max() > 0.3
+
+
+def test_sigma_ned_needs_the_filters_values():
+    """No fallback: e-frame sigmas alone are refused."""
+    with pytest.raises(TypeError, match="sigma_ned"):
+        sigma_ned(SimpleNamespace(t_epoch=np.zeros(3), sigma=np.ones((3, 15)), layout=NAV15))
+    with pytest.raises(ValueError, match="shape"):
+        sigma_ned(SimpleNamespace(t_epoch=np.zeros(3), sigma_ned=np.ones((3, 6))))
+
+
+def test_plot_errors_draws_the_exact_envelopes(short_run):
+    """Every panel's +-3 sigma band is drawn at exactly 3 sigma_ned (degrees for psi)."""
+    pytest.importorskip("matplotlib")
+    from insgnss.analysis.plots import plot_errors
+
+    sc, _, res = short_run
+    fig = plot_errors(res, sc.truth)
+    _, *blocks = sigma_ned(res)
+    for i, (s, scale) in enumerate(zip(blocks, (1.0, 1.0, np.degrees(1.0)), strict=True)):
+        for j in range(3):
+            band = fig.axes[3 * i + j].collections[0].get_paths()[0].vertices[:, 1]
+            np.testing.assert_allclose(np.unique(np.abs(band)), np.unique(3.0 * scale * s[:, j]),
+                                       rtol=1e-15)

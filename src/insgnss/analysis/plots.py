@@ -180,13 +180,9 @@ def plot_errors(
     y-limits cover the 99.5th percentile of the errors and of the envelope, so
     a start-up transient may run off the axes.
 
-    The envelopes are the filter's posterior sigmas at ``result.t_epoch``
-    rotated into NED (:func:`insgnss.analysis.report.sigma_ned`). They are exact when the
-    result holds the full covariance (``run(..., store_smoother=True)``);
-    otherwise only the e-frame sigmas are known and the rotation
-    ``sqrt(diag(C_ne^T diag(sigma_e^2) C_ne))`` neglects their correlations,
-    which can misstate a NED sigma by a factor of 2-3 at mid latitudes: use
-    the full covariance for envelopes you want to read.
+    The envelopes are the filter's posterior sigmas in NED at ``result.t_epoch``
+    (:func:`insgnss.analysis.report.sigma_ned`: the exact ``FilterResult.sigma_ned``,
+    from the full covariance blocks).
 
     Parameters
     ----------

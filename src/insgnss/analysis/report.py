@@ -16,7 +16,8 @@ library's sign conventions (computed minus true, :mod:`insgnss`):
 :class:`NavigationErrors` holds the series and gives RMS and maxima over any
 time window; :func:`outage_drift` scores the GNSS outages; :func:`bias_estimates`
 compares the estimated sensor errors of a :class:`insgnss.ekf.FilterResult`
-with the simulated ones.
+with the simulated ones; :func:`sigma_ned` splits the filter's exact NED sigmas
+by block.
 """
 
 from __future__ import annotations
@@ -342,16 +343,17 @@ def bias_estimates(
     result : FilterResult
         Uses ``t_epoch``, ``accel_error``, ``gyro_error`` and their sigmas
         ``accel_error_sigma``, ``gyro_error_sigma``.
-    imu_errors : simulate.ImuErrors
+    imu_errors : insgnss.sim.imu_errors.ImuErrors
         Uses ``t``, ``accel_bias``, ``gyro_bias`` (interpolated to ``t_epoch``).
     t0, t1 : float, optional
         Averaging window [s]; default the whole run.
 
     Notes
     -----
-    The filter's 15-state model estimates biases only; scale-factor and
-    misalignment errors of the simulation (zero in the shipped grades) are not
-    part of the comparison.
+    The filter's error states are biases only (Gauss-Markov and turn-on
+    blocks, whose sum the result's ``accel_error`` and ``gyro_error`` are);
+    scale-factor and misalignment errors of the simulation (zero in the shipped
+    grades) are not part of the comparison.
     """
     te = np.asarray(result.t_epoch, dtype=float)
     m = np.ones(len(te), dtype=bool)
@@ -379,32 +381,43 @@ def bias_estimates(
 
 
 def sigma_ned(result: Any) -> tuple[NDArray, NDArray, NDArray, NDArray]:
-    """Posterior sigmas of position, velocity and attitude in NED at ``t_epoch``.
+    """Posterior sigmas of position, velocity and attitude in local NED at ``t_epoch``.
 
-    With the full covariance (a result run with ``store_smoother=True``) the
-    3x3 e-frame blocks are rotated exactly, ``sqrt(diag(C_ne^T P_e C_ne))``.
-    Otherwise only the e-frame sigmas are stored, and the rotation neglects
-    their correlations: ``sqrt(diag(C_ne^T diag(sigma_e^2) C_ne))``. That
-    approximation mixes the axes (at mid latitudes a horizontal sigma picks up
-    part of the larger vertical one), so it is only indicative.
+    The values the filter recorded, ``FilterResult.sigma_ned``, split by block:
+    ``sqrt(diag(C_ne^T P C_ne))`` of each 3x3 e-frame block ``P`` of the full
+    posterior covariance (correlations included), ``C_ne`` at the posterior
+    solution.
+
+    Parameters
+    ----------
+    result : FilterResult
 
     Returns
     -------
     t : ndarray, shape (m,)
+        ``result.t_epoch`` [s].
     pos, vel, att : ndarray, shape (m, 3)
-        Sigmas [m], [m/s], [rad], north, east, down.
+        Sigmas [m], [m/s], [rad], north, east, down (the attitude's down
+        component is the yaw uncertainty).
+
+    Raises
+    ------
+    TypeError
+        For a result without ``t_epoch`` and ``sigma_ned`` (the e-frame sigmas
+        alone cannot give the NED ones: their correlations are missing).
+    ValueError
+        For ``sigma_ned`` of a shape other than ``(m, 9)``.
     """
-    lay = result.layout
-    C_ne = result.solution_epoch.C_ne
-    C_en = np.swapaxes(C_ne, -1, -2)
-    out = []
-    for block in ("dx_e", "dv_e", "psi_e"):
-        s = lay[block]
-        if result.smoother is not None:
-            P = result.smoother["P_post"][:, s, s]
-        else:
-            sig = result.sigma[:, s]
-            P = sig[:, :, None] * np.eye(3) * sig[:, None, :]
-        Pn = C_en @ P @ C_ne
-        out.append(np.sqrt(np.maximum(np.einsum("nii->ni", Pn), 0.0)))
-    return (np.asarray(result.t_epoch), *out)
+    t = getattr(result, "t_epoch", None)
+    s = getattr(result, "sigma_ned", None)
+    if t is None or s is None:
+        raise TypeError(
+            "Expected a FilterResult (with `t_epoch` and the exact `sigma_ned`), got "
+            f"{type(result).__name__}"
+        )
+    t = np.asarray(t, dtype=float)
+    s = np.asarray(s, dtype=float)
+    if s.shape != (len(t), 9):
+        raise ValueError(f"Expected `sigma_ned` of shape ({len(t)}, 9), got {s.shape}")
+    pos, vel, att = np.hsplit(s, 3)
+    return t, pos, vel, att

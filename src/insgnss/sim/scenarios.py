@@ -56,14 +56,14 @@ class Scenario:
         End times of the IMU intervals [s]; the first starts at ``truth0.t``.
     dtheta_p, dv_p : ndarray, shape (n, 3)
         Measured increments.
-    errors : simulate.ImuErrors
+    errors : insgnss.sim.imu_errors.ImuErrors
         The IMU error realisation (true biases).
-    gnss : simulate.GnssData
+    gnss : insgnss.sim.gnss.GnssData
     measurements : list of Measurement
         GNSS position and velocity measurements made from ``gnss``.
     truth0 : NavState
         True initial state.
-    trajectory : simulate.Trajectory
+    trajectory : insgnss.sim.trajectory.Trajectory
     imu : ImuSpec
     """
 
