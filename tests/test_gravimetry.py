@@ -89,6 +89,8 @@ def test_prism_matches_potential_and_discretisation():
     both = FieldSum((pr, pm))
     assert np.allclose(both(obs), pr(obs) + pm(obs), rtol=1e-14, atol=0.0)
     assert np.allclose(both.potential(obs), pr.potential(obs) + pm.potential(obs), rtol=1e-14)
+    with pytest.raises(ValueError, match="`parts`.*at least one"):
+        FieldSum(())
     with pytest.raises(ValueError, match="above the tops"):
         pr.attraction(r0[None] + Cne @ np.array([0.0, 0.0, 1500.0]))
 

@@ -107,7 +107,12 @@ class Mounting:
         Groves' and upstream rtklibexplorer's code.
         """
         C_sb = euler_to_dcm(roll, pitch, yaw)
-        return cls(C_sb.T, lever_arm_imu_b, lever_arm_antenna_b, imu_time_offset_s)
+        return cls(
+            C_sb.T,
+            as_array(lever_arm_imu_b, "lever_arm_imu_b", (3,)),
+            as_array(lever_arm_antenna_b, "lever_arm_antenna_b", (3,)),
+            imu_time_offset_s,
+        )
 
     @property
     def antenna_lever_arm_p(self) -> NDArray[np.float64]:

@@ -176,8 +176,8 @@ def airborne_survey(
     cn = 2.0 * lead_in_s * speed_mps + 0.5 * line_length_m
     ce = 0.5 * (n_lines - 1) * spacing
     ch, sh = np.cos(heading_rad), np.sin(heading_rad)
-    clat, clon = earth.offset_latlon(lat, lon, cn * ch - ce * sh, cn * sh + ce * ch)
-    clat, clon = float(clat), float(clon)
+    lat_c, lon_c = earth.offset_latlon(lat, lon, cn * ch - ce * sh, cn * sh + ce * ch)
+    clat, clon = float(lat_c), float(lon_c)
     if field is None:
         field = random_point_masses(clat, clon, extent_m=60e3, rms_mgal=field_rms_mgal,
                                     height_m=height_m, rng=rng)

@@ -264,16 +264,24 @@ class FieldSum:
     parts: tuple[PointMasses | Prisms, ...]
 
     def __post_init__(self) -> None:
+        if not self.parts:
+            raise ValueError("Expected `parts` to hold at least one field, got none")
         for j, p in enumerate(self.parts):
             if not isinstance(p, (PointMasses, Prisms)):
                 raise TypeError(f"Expected `parts[{j}]` to be PointMasses or Prisms, "
                                 f"got {type(p).__name__}")
 
     def potential(self, r_e: ArrayLike) -> NDArray[np.float64]:
-        return sum(p.potential(r_e) for p in self.parts)
+        out = self.parts[0].potential(r_e)
+        for p in self.parts[1:]:
+            out = out + p.potential(r_e)
+        return out
 
     def attraction(self, r_e: ArrayLike) -> NDArray[np.float64]:
-        return sum(p.attraction(r_e) for p in self.parts)
+        out = self.parts[0].attraction(r_e)
+        for p in self.parts[1:]:
+            out = out + p.attraction(r_e)
+        return out
 
     def __call__(self, r_e: NDArray[np.float64]) -> NDArray[np.float64]:
         return self.attraction(r_e)

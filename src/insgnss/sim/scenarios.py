@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -123,9 +124,9 @@ def car_drive(
     imu_rate_hz: float = 100.0,
     gnss_rate_hz: float = 1.0,
     outages: Sequence[tuple[float, float]] = (),
-    lever_arm_p: Sequence[float] = (0.3, -0.2, -1.2),
-    sigma_r_n: Sequence[float] = (0.5, 0.5, 1.0),
-    sigma_v_n: Sequence[float] = (0.03, 0.03, 0.05),
+    lever_arm_p: ArrayLike = (0.3, -0.2, -1.2),
+    sigma_r_n: ArrayLike = (0.5, 0.5, 1.0),
+    sigma_v_n: ArrayLike = (0.03, 0.03, 0.05),
     lat: float = np.radians(48.78),
     lon: float = np.radians(9.18),
     h: float = 300.0,
@@ -211,7 +212,7 @@ def drive_scenario(
     tow0: float = 345600.0 + 1800.0,
     trajectory: Trajectory | None = None,
     rng: np.random.Generator | int | None = None,
-    **observables: object,
+    **observables: Any,
 ) -> TightScenario:
     """The car drive of :func:`insgnss.sim.scenarios.car_drive` with GNSS observables.
 
