@@ -809,16 +809,8 @@ def discretize(
     fixed span. The default ``K = 5`` is chosen for the navigation model:
     ``Qd`` of the position block needs the ``dt^5`` term (angle random walk
     reaches ``dx`` through ``psi -> dv -> dx``, ``F^2 Q F^T^2 dt^5 / 20``);
-    with ``K = 3`` that block is wrong by ``~2 %`` at ``dt = 1 s``. Measured
-    against Van Loan for the tactical-grade NAV15 model, as max-norm errors
-    relative to the largest element (and on the diagonal of ``Qd``, relative
-    per element)::
-
-        dt      Phi       Qd        diag(Qd)
-        1 s     1e-12     2e-7      2e-7
-        0.1 s   2e-16     2e-12     2e-10
-        0.01 s  1e-17     7e-16     2e-13
-
+    with ``K = 3`` that block is wrong by ``~2 %`` at ``dt = 1 s``
+    (``docs/error_model.md`` gives the measured accuracy against Van Loan).
     Correlation times of a few seconds need shorter intervals (the terms
     grow with ``beta dt``).
 

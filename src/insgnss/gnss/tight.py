@@ -372,7 +372,7 @@ class Pseudorange(Measurement):
     def _fill(self, row: NDArray, nav: NavState, layout: StateLayout) -> float:
         l_e, u, rng = self._geometry(nav)
         row[layout["dx_e"]] = (-u[0], -u[1], -u[2])
-        row[layout["psi_e"]] = -cross(np.array(u), np.array(l_e))  # -u^T [l_e x] = -(u x l_e)^T
+        row[layout["psi_e"]] = cross(np.array(l_e), np.array(u))  # -u^T [l_e x] = (l_e x u)^T
         row[_clock_slice(layout, self.block).start] = 1.0
         return rng
 
@@ -503,15 +503,14 @@ class RangeRate(Measurement):
             g_r = tuple(b1 * (wv[i] - uw * u[i]) + b2 * (q[i] - uq * u[i]) for i in range(3))
             row[layout["dx_e"]] = g_r
             row[layout["dv_e"]] = g_v
-            # g_r [l_e x] + g_v [wl_e x] - (g_v Omega) [l_e x];  a^T [b x] = (a x b)^T
-            g_om = (W * g_v[1], -W * g_v[0], 0.0)
-            p = cross(np.array([g_r, g_v, g_om]).T, np.array([l_e, wl_e, l_e]).T)
-            row[layout["psi_e"]] = p[:, 0] + p[:, 1] - p[:, 2]
-            # -g_v C [l_p x] = -((C^T g_v) x l_p)^T
-            gc = (c00 * g_v[0] + c10 * g_v[1] + c20 * g_v[2],
-                  c01 * g_v[0] + c11 * g_v[1] + c21 * g_v[2],
-                  c02 * g_v[0] + c12 * g_v[1] + c22 * g_v[2])
-            g_w = -cross(np.array(gc), self.lever_arm_p)
+            # with a^T [b x] = (a x b)^T: psi_e gets g_r [l_e x] + g_v [wl_e x]
+            # - (g_v Omega) [l_e x] = ((g_r - g_v Omega) x l_e + g_v x wl_e)^T, where
+            # g_v Omega = (W g_v[1], -W g_v[0], 0); the gyro errors -g_v C [l_p x] =
+            # -((C^T g_v) x l_p)^T = (l_p x C^T g_v)^T
+            gv = np.array(g_v)
+            g_rel = np.array((g_r[0] - W * g_v[1], g_r[1] + W * g_v[0], g_r[2]))
+            row[layout["psi_e"]] = cross(g_rel, np.array(l_e)) + cross(gv, np.array(wl_e))
+            g_w = cross(self.lever_arm_p, nav.C_pe.T @ gv)
             for blk in layout.sensor_blocks("gyro"):  # Gauss-Markov and turn-on gyro errors
                 row[layout[blk]] = g_w
             row[_clock_slice(layout, self.block).start + 1] = 1.0
