@@ -67,6 +67,8 @@ GravityFn = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 
 _W = earth.OMEGA_IE
 _W_E = earth.OMEGA_IE_E
+_ZERO3 = np.zeros(3)
+_NO_TURN = FrameRotationZ(0.0)
 
 
 class _NavGeometry:
@@ -323,7 +325,8 @@ def step(
     # implicit midpoint r_mid = r + v dt/2 + (dv_i + g(r_mid) dt) dt/8: two fixed-point
     # passes leave an error ~ Gamma^2 dt^4 |r_mid| / 64, below 1e-20 m/s^2
     r_mid0 = r_i + v_i * (0.5 * dt) + dv_i * (dt / 8.0)
-    C_ei_mid = FrameRotationZ(0.5 * _W * dt)
+    # the normal field is symmetric about z: any rotation serves it, the identity is free
+    C_ei_mid = _NO_TURN if grav is None else FrameRotationZ(0.5 * _W * dt)
     g_i = _gravity_i(grav, r_mid0[:, None], C_ei_mid)[:, 0]
     g_i = _gravity_i(grav, (r_mid0 + g_i * (dt * dt / 8.0))[:, None], C_ei_mid)[:, 0]
     v_i1 = v_i + dv_i + g_i * dt
@@ -335,9 +338,6 @@ def step(
         C_ei @ (v_i1 - cross(_W_E, r_i1)),
         C_ei @ (state.C_pe @ rodrigues(phi)),
     )
-
-
-_ZERO3 = np.zeros(3)
 
 
 _GM_SAFE = 1.1 * earth.GM  # bound on |Gamma| r^3, J2 included with margin

@@ -87,9 +87,7 @@ def rtklibexplorer_drive_mounting() -> Mounting:
       rotations: the result equals ``C_mount @ euler_to_dcm(0, +6.79, +5.35 deg).T``
       with ``C_mount = diag(-1, 1, -1)``, whereas the naive product
       ``euler_to_dcm(0, -6.79, 5.35 deg).T @ C_mount`` would leave the vehicle
-      pitched by about 13.6 deg at rest. With the summed angles the first
-      standstill reads ``f_b`` of about (0.0, 0.2, -9.93) m/s^2: level in pitch,
-      about 1.2 deg of roll.
+      pitched by about 13.6 deg at rest (``docs/real_data.md``).
     - Lever arms, FRD from the system origin [m]: IMU (0, 0, -0.65), antenna
       (0, -0.05, -0.65), so ``antenna_lever_arm_p = (0, -0.05, 0)``: the antenna
       is 5 cm left of the IMU (upstream's code applies the opposite sign).
