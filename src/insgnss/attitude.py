@@ -140,8 +140,9 @@ def rodrigues(phi: NDArray) -> NDArray[np.float64]:
     """``exp([phi x])`` of rotation vectors [rad], without input checks (hot path).
 
     Rodrigues' formula ``I + sin(a)/a K + (1 - cos a)/a^2 K^2`` with ``K = [phi x]``
-    and ``a = |phi|``, the coefficients by their Taylor series below 1e-4 rad
-    (truncation error below 1e-24); :func:`rotvec_to_dcm` is the checked version.
+    and ``a = |phi|``, the coefficients by their Taylor series below 1e-4 rad (the
+    first omitted terms, ``a^4/120`` and ``a^4/720``, are below 1e-18 there, far
+    below rounding); :func:`rotvec_to_dcm` is the checked version.
 
     Parameters
     ----------
@@ -270,7 +271,7 @@ class FrameRotationZ:
 
     Attributes
     ----------
-    theta, cos, sin : float or ndarray, shape (...)
+    theta, cos, sin : ndarray, shape (...)
         The angle(s) [rad], their cosines and sines.
 
     Examples
