@@ -16,8 +16,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from .. import earth
 from .._validate import as_array, interp_rows, positive
-from ..ekf import FilterResult
 from ..io.pos import Q_FIX, PosSolution
+from ..results import FilterResult
 from ..strapdown import NavSeries
 
 __all__ = [

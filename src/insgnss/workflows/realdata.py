@@ -40,7 +40,6 @@ from scipy.ndimage import uniform_filter1d
 from .. import earth
 from .._validate import as_array, interp_rows, positive
 from ..align import StandstillTest
-from ..ekf import FilterResult
 from ..imu import DEG, UG, ImuSpec
 from ..io.pos import Q_FIX, Q_FLOAT, PosSolution
 from ..measurements import (
@@ -52,6 +51,7 @@ from ..measurements import (
     ZeroVelocity,
 )
 from ..mounting import BodyImuLog
+from ..results import FilterResult
 from ..strapdown import increments_from_rates
 
 __all__ = [
