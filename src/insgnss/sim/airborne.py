@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from .. import earth
 from .._validate import positive
+from ..attitude import FrameRotationZ
 from ..errors import GravitySpec
 from ..imu import GRAVIMETRY_IMU, ImuSpec
 from .gnss import simulate_gnss
@@ -171,12 +172,13 @@ def airborne_survey(
     rng = np.random.default_rng(rng)
     segs, lines = survey_segments(n_lines, line_length_m, speed_mps,
                                   turn_duration_s=turn_duration_s, lead_in_s=lead_in_s)
-    # centre of the lines: half a line ahead, half the spread to the right
+    # centre of the lines: half a line ahead, half the spread to the right, turned
+    # into north and east (the forward-right axes are NED turned by the heading)
     spacing = 2.0 * speed_mps * turn_duration_s / np.pi
-    cn = 2.0 * lead_in_s * speed_mps + 0.5 * line_length_m
-    ce = 0.5 * (n_lines - 1) * spacing
-    ch, sh = np.cos(heading_rad), np.sin(heading_rad)
-    lat_c, lon_c = earth.offset_latlon(lat, lon, cn * ch - ce * sh, cn * sh + ce * ch)
+    ahead = 2.0 * lead_in_s * speed_mps + 0.5 * line_length_m
+    right = 0.5 * (n_lines - 1) * spacing
+    north, east, _ = FrameRotationZ(-heading_rad).apply(np.array([ahead, right, 0.0]))
+    lat_c, lon_c = earth.offset_latlon(lat, lon, north, east)
     clat, clon = float(lat_c), float(lon_c)
     if field is None:
         field = random_point_masses(clat, clon, extent_m=60e3, rms_mgal=field_rms_mgal,
