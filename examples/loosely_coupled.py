@@ -123,10 +123,8 @@ def main(
     config = ekf.FilterConfig(TACTICAL, closed_loop=True)
     nav0, P0 = perturbed_start(sc, config, rng)
     t_filter = time.perf_counter()
-    # store_smoother keeps the full covariance: exact NED sigmas for the envelopes
     result = ekf.ErrorStateEKF(nav0, config, P0).run(
         sc.t, sc.dtheta_p, sc.dv_p, sc.measurements, output_every=10, outages=outages,
-        store_smoother=True,
     )
     filter_s = time.perf_counter() - t_filter
 

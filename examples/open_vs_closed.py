@@ -20,12 +20,13 @@ B. Consumer MEMS IMU (100 deg/h gyro and 2 mg accelerometer turn-on biases),
    20 deg (the filter is told: yaw sigma 20 deg). The free solution's attitude
    error stays near 20 deg and its position error grows to ~100 km; the
    neglected second-order terms (``|psi|^2 |f| / 2`` is 0.6 m/s^2 at 20 deg)
-   make the predicted innovations wrong, the gate rejects the fixes as
-   outliers, and the open-loop estimate diverges. A third run with the gates
-   disabled lets every fix in: its position then follows the GNSS, but its
-   tilt errors are several times those of closed loop and its velocity NIS is
-   far above the 3 of a consistent filter: the covariance no longer
-   describes the error. Closed loop copes with the same 20 deg.
+   make the predicted innovations wrong. A plain chi-square gate would reject
+   the fixes as outliers and the open-loop estimate would diverge; the
+   library's gate fades them in instead (``docs/reliability.md``), so the
+   position follows the GNSS, but the tilt errors are several times those of
+   closed loop and the velocity NIS is far above the 3 of a consistent
+   filter: the covariance no longer describes the error. A third run with the
+   gates disabled shows the same. Closed loop copes with the same 20 deg.
 
 Run: ``python examples/open_vs_closed.py [--seed N] [--out DIR]``; plots go to
 ``DIR`` (default ``out/open_vs_closed`` or ``$INSGNSS_EXAMPLES_OUT/open_vs_closed``).

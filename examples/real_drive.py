@@ -86,8 +86,12 @@ class DriveSetup:
     nhc_lever_arm_p: tuple[float, float, float] = (0.0, 0.0, 0.0)  #: IMU to the NHC point
     heading_min_speed_mps: float = 0.3
     cov_step_s: float = 0.25
-    gnss_gate: float = 1.0  #: gate probability of GNSS updates (1.0: no gate)
-    gate_reset_after: int = 0  #: FilterConfig.gate_reset_after (0: never force)
+    gnss_gate: float | None = None  #: GNSS gate probability (None: the library's; 1.0: none)
+    #: (start after the GNSS start [s], length [s], jump [m]): instead of the outage
+    #: schedule, one outage after which every fix is shifted east by the jump (a
+    #: receiver reset): the gate lock-out trigger of docs/reliability.md
+    lock_trigger: tuple[float, float, float] | None = None
+    gate_recover_after: int = 2  #: FilterConfig.gate_recover_after (0: a plain gate)
     until_s: float | None = None  #: stop this many seconds after the GNSS start (shorter runs)
     layout: StateLayout | None = None  #: filter state layout (None: the filter's default)
 
@@ -137,6 +141,9 @@ def run(setup: DriveSetup = DriveSetup()) -> DriveRun:
         t_hi = float(imu.t_end[imu.t_end <= t0 + setup.until_s][-1])
     outages = outage_schedule(t0, min(float(gnss.t_gps[-1]), t_hi), setup.outage_s,
                               setup.gnss_s)
+    if setup.lock_trigger is not None:
+        start, length, _ = setup.lock_trigger
+        outages = [(t0 + start, t0 + start + length)]
     scored = outages
     if not setup.with_outages:
         outages = []
@@ -160,6 +167,12 @@ def run(setup: DriveSetup = DriveSetup()) -> DriveRun:
         gnss, lever, sigma_scale=setup.gnss_sigma_scale,
         sigma_floor_m=setup.gnss_sigma_floor_m, sigma_floor_mps=setup.gnss_sigma_floor_mps,
         t_range=(t_lo + 1e-3, t_hi), velocity_time_offset_s=setup.gnss_velocity_time_offset_s)
+    if setup.lock_trigger is not None:
+        east = nav_tmp.C_ne[:, 1]
+        jump = setup.lock_trigger[2] * east
+        end = outages[0][1]
+        meas = [replace(m, r_e=m.r_e + jump) if m.kind == "gnss_pos" and m.t > end else m
+                for m in meas]
     n = {"gnss": len(meas)}
     in_span = [(a, b) for a, b in stills if a < t_hi]
     if setup.zupt:
@@ -184,9 +197,10 @@ def run(setup: DriveSetup = DriveSetup()) -> DriveRun:
 
     sig = InitialSigmas(position_m=0.05, velocity_mps=0.02, tilt_rad=0.5 * DEG,
                         yaw_rad=float(np.hypot(sig_c, 1.0 * DEG)))
+    gates = {} if setup.gnss_gate is None else {"gnss_pos": setup.gnss_gate,
+                                                "gnss_vel": setup.gnss_gate}
     config = FilterConfig(setup.imu, layout=setup.layout, initial=sig, cov_step_s=setup.cov_step_s,
-                          gates={"gnss_pos": setup.gnss_gate, "gnss_vel": setup.gnss_gate},
-                          gate_reset_after=setup.gate_reset_after)
+                          gates=gates, gate_recover_after=setup.gate_recover_after)
     kf = ErrorStateEKF(nav0, config)
     keep = imu.t_end <= t_hi
     tic = time.process_time()
@@ -275,6 +289,7 @@ def main(
     print(f"outages: {outage_s:g} s every {outage_s + gnss_s:g} s, ZUPT {'on' if zupt else 'off'}, "
           f"NHC {'on' if nhc else 'off'}")
     print(s.table(r.t0))
+    print(r.result.health)
     files = []
     if plot:
         files = save_figures({"track": track_figure(r)}, out_dir_for(out_dir))

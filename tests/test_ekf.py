@@ -14,7 +14,7 @@ from _mc import OUTAGE, consistency, is_consistent, one_run
 from insgnss import earth, ekf
 from insgnss.attitude import dcm_to_rotvec
 from insgnss.errors import NAV15, NAV21
-from insgnss.gating import DEFAULT_GATES, Gate, GateWarning
+from insgnss.gating import DEFAULT_GATES, Gate, GateWarning, fading_scale
 from insgnss.imu import CONSUMER_MEMS, TACTICAL
 from insgnss.measurements import (
     GnssPosition,
@@ -342,10 +342,11 @@ def test_bad_input():
         ekf.FilterConfig(IMU, layout=GRAV18)
 
 
-def test_gate_reset_after_breaks_a_lock_out():
-    """GNSS fixes 30 m away from a confident filter (a datum jump) are all rejected;
-    with gate_reset_after=3 the fourth is forced through, warned and marked, and the
-    following fixes are then accepted (the filter has moved to them)."""
+def test_recovery_breaks_a_lock_out():
+    """GNSS fixes 30 m away from a confident filter (a datum jump): with recovery off
+    all 20 are rejected (and a GateWarning says so); by default the first two are
+    rejected, the third agrees with them and is recovered, and every later fix is an
+    ordinary update: the filter has moved to them."""
     nav0 = NavState.from_geodetic(0.0, 0.8, 0.2, 100.0)
     f_p = -nav0.C_pe.T @ earth.gravity_e(nav0.r_e)
     w_p = nav0.C_pe.T @ earth.OMEGA_IE_E
@@ -355,17 +356,19 @@ def test_gate_reset_after_breaks_a_lock_out():
     east = nav0.C_ne[:, 1]
     fixes = [GnssPosition(s, nav0.r_e + 30.0 * east, 0.5) for s in np.arange(1.0, 20.01, 1.0)]
     init = ekf.InitialSigmas(position_m=0.5, velocity_mps=0.01, tilt_rad=1e-4, yaw_rad=1e-3)
-    locked = ekf.ErrorStateEKF(nav0, ekf.FilterConfig(IMU, initial=init)).run(t, dth, dv, fixes)
+    cfg = ekf.FilterConfig(IMU, initial=init, gate_recover_after=0)
+    with pytest.warns(GateWarning, match="gnss_pos: 10 rejected in a row"):
+        locked = ekf.ErrorStateEKF(nav0, cfg).run(t, dth, dv, fixes)
     assert locked.n_rejected("gnss_pos") == 20
-    cfg = ekf.FilterConfig(IMU, initial=init, gate_reset_after=3)
-    with pytest.warns(GateWarning, match="consecutive rejections"):
-        res = ekf.ErrorStateEKF(nav0, cfg).run(t, dth, dv, fixes)
+    assert locked.health.kinds["gnss_pos"].rejected == 20
+    res = ekf.ErrorStateEKF(nav0, ekf.FilterConfig(IMU, initial=init)).run(t, dth, dv, fixes)
     rec = res.innovations["gnss_pos"]
-    assert list(rec.accepted[:4]) == [False, False, False, True]
-    assert rec.forced[3] and rec.n_forced == 1
-    assert rec.accepted[4:].all()
+    assert list(rec.action[:4]) == ["reject", "reject", "recover", "update"]
+    assert rec.accepted[2:].all() and rec.count("recover") == 1
+    h = res.health.kinds["gnss_pos"]
+    assert (h.n, h.rejected, h.recovered, h.used) == (20, 2, 1, 18)
     moved = (res.solution_epoch.r_e[-1] - nav0.r_e) @ east
-    assert abs(moved - 30.0) < 1.0  # within 2 sigma of the fixes (0.5 m each, 17 of them)
+    assert abs(moved - 30.0) < 1.0  # within 2 sigma of the fixes (0.5 m each, 18 of them)
 
 
 def _rest_data(n=1000, dt=0.01):
@@ -403,16 +406,14 @@ def test_feedback_after_predict_uses_the_propagated_estimate():
     assert abs(moved - (-3.0)) < 0.05  # v = -0.3 m/s north for 10 s (tilt held tiny)
 
 
-def test_forced_update_reports_the_failing_nis():
+def test_a_recovered_update_reports_the_failing_nis():
     nav0, t, dth, dv = _rest_data(500)
     east = nav0.C_ne[:, 1]
     fixes = [GnssPosition(s, nav0.r_e + 200.0 * east, 0.5) for s in (1.0, 2.0, 3.0)]
-    cfg = ekf.FilterConfig(IMU, gate_reset_after=2,
-                           initial=ekf.InitialSigmas(position_m=0.5, tilt_rad=1e-4))
-    with pytest.warns(GateWarning):
-        res = ekf.ErrorStateEKF(nav0, cfg).run(t, dth, dv, fixes)
+    cfg = ekf.FilterConfig(IMU, initial=ekf.InitialSigmas(position_m=0.5, tilt_rad=1e-4))
+    res = ekf.ErrorStateEKF(nav0, cfg).run(t, dth, dv, fixes)
     rec = res.innovations["gnss_pos"]
-    assert rec.forced[2] and rec.nis[2] > 1e3  # the NIS that failed the gate
+    assert rec.action[2] == "recover" and rec.nis[2] > 1e3  # the NIS of the prior
 
 
 def test_gps_seconds_give_the_same_run_as_seconds_from_zero():
@@ -451,25 +452,72 @@ def test_gps_seconds_give_the_same_run_as_seconds_from_zero():
         {k: r.accepted.sum() for k, r in b.innovations.items()}
 
 
-def test_gate_counts_consecutive_rejections_per_kind():
-    """Threshold = chi-square quantile; reset_after=2 forces the third rejection in a
-    row of one kind (and only of that kind); an accepted measurement restarts the count."""
-    gate = Gate({"gnss_pos": 0.99}, reset_after=2)
-    assert gate.threshold("gnss_pos", 3) == pytest.approx(chi2.ppf(0.99, 3))
+def test_gate_zones_and_recovery():
+    """NIS up to the gate quantile: update; up to the outlier bound: fade; beyond:
+    reject, unless the last recover_after rejections agree with this one (recover);
+    outliers that point anywhere never recover."""
+    gate = Gate({"gnss_pos": 0.99}, outlier_tail=1e-6, recover_after=2)
+    k_g, k_o = chi2.ppf(0.99, 3), chi2.isf(1e-6, 3)
+    assert gate.threshold("gnss_pos", 3) == pytest.approx(k_g)
+    assert gate.outlier_bound("gnss_pos", 3) == pytest.approx(k_o)
     assert gate.threshold("unknown", 2) == np.inf  # kinds without a probability: no gate
     assert gate.probabilities["zupt"] == DEFAULT_GATES["zupt"]
-    big = 1e3
-    verdicts = [gate.judge("gnss_pos", big, 3) for _ in range(3)]
-    assert [(v.accepted, v.forced, v.rejections) for v in verdicts] == \
-        [(False, False, 0), (False, False, 1), (True, True, 2)]
-    assert gate.judge("gnss_vel", big, 3).accepted is False  # its own count
-    gate.judge("gnss_pos", big, 3)
-    assert gate.judge("gnss_pos", 0.1, 3) == (True, False, 1)
-    assert gate.rejections("gnss_pos") == 0 and gate.rejections("gnss_vel") == 1
-    never = Gate()
-    assert not any(never.judge("gnss_pos", big, 3).accepted for _ in range(5))
-    with pytest.raises(ValueError, match="gate_reset_after"):
-        Gate(reset_after=-1)
+    e = np.array([1.0, 0.0, 0.0])
+    assert gate.decide("gnss_pos", 0.99 * k_g, e) == "update"
+    assert gate.decide("gnss_pos", 0.5 * (k_g + k_o), e) == "fade"
+    big = np.array([100.0, 5.0, 0.0])
+    verdicts = []
+    for shift in (0.0, 1.0, 2.0):
+        a = gate.decide("gnss_pos", 1e4, big + shift)
+        gate.record("gnss_pos", shift, 1e4, big + shift, a)
+        verdicts.append(a)
+    assert verdicts == ["reject", "reject", "recover"]
+    assert gate.rejections("gnss_pos") == 0 and gate.rejections("gnss_vel") == 0
+    for k in range(20):  # outliers of alternating sign never agree
+        v = (-1.0) ** k * big
+        a = gate.decide("gnss_vel", 1e4, v)
+        gate.record("gnss_vel", float(k), 1e4, v, a)
+        assert a == "reject"
+    h = gate.health()
+    assert (h["gnss_pos"].rejected, h["gnss_pos"].recovered) == (2, 1)
+    assert h["gnss_vel"].rejected == 20
+    # three outliers in random directions of equal size agree by chance in 0.30 % of
+    # cases with the default persistence 0.25 (a 2e5-draw simulation); 3000 triples
+    # give a binomial sigma of 0.1 %, so the fraction stays below 0.8 %
+    rng = np.random.default_rng(7)
+    n_rec = 0
+    for _ in range(3000):
+        g3 = Gate()
+        v = rng.standard_normal((3, 3))
+        v *= 100.0 / np.linalg.norm(v, axis=1, keepdims=True)
+        for e in v[:2]:
+            g3.record("gnss_pos", 0.0, 1e4, e, g3.decide("gnss_pos", 1e4, e))
+        n_rec += g3.decide("gnss_pos", 1e4, v[2]) == "recover"
+    assert n_rec / 3000 < 0.008
+    for bad in ({"outlier_tail": 0.0}, {"recover_after": -1}, {"recover_after": 1.5},
+                {"persistence": 0.0}):
+        with pytest.raises(ValueError, match="gate_"):
+            Gate(**bad)
+
+
+def test_fading_scale_reaches_the_gate():
+    """lambda solves nu^T (H D P D H^T + R)^-1 nu = target, D scaling the chosen states
+    only; None when the measurement does not see them."""
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((6, 6))
+    P = A @ A.T * 1e-2 + np.eye(6) * 1e-3
+    H = rng.standard_normal((2, 6))
+    R = np.diag([0.1, 0.2])
+    nu = np.array([3.0, -2.0])
+    lam, d = fading_scale(P, H, R, nu, [0, 1, 2], 5.99)
+    Pf = d[:, None] * P * d[None, :]
+    nis = nu @ np.linalg.solve(H @ Pf @ H.T + R, nu)
+    assert 5.99 * (1 - 1e-2) < nis <= 5.99  # bisection on log lambda to 1e-3
+    assert np.all(np.linalg.eigvalsh(Pf) > 0) and lam > 1.0
+    np.testing.assert_array_equal(d[3:], 1.0)
+    H_blind = np.zeros((1, 6))
+    H_blind[0, 4] = 1.0
+    assert fading_scale(P, H_blind, np.eye(1) * 1e-4, np.array([1.0]), [0, 1, 2], 3.84) is None
 
 
 def test_the_filter_asks_the_measurement_whether_it_is_at_rest():

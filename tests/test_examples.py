@@ -108,14 +108,15 @@ def test_open_vs_closed(tmp_path):
     # B: consumer MEMS, 20 deg heading error: closed loop beats one GNSS fix ...
     assert np.all(b["closed"]["pos_rms_n"] < GNSS_SIGMA_N)
     assert b["closed"]["n_rejected"] == 0
-    # ... open loop diverges by orders of magnitude, its fixes rejected
-    assert b["rms_ratio"] > 1e3
-    assert b["open"]["n_rejected"] > 0.5 * b["open"]["n_updates"]
-    # without the gate its position survives, but the model does not: velocity NIS
-    # far above the 3 of a consistent filter, tilt errors several times larger
-    ng = b["open_no_gate"]
-    assert ng["nis_mean"]["gnss_vel"] > 2.0 * b["closed"]["nis_mean"]["gnss_vel"]
-    assert np.all(ng["att_rms_deg"][:2] > 2.0 * b["closed"]["att_rms_deg"][:2])
+    # ... open loop is worse, and its model no longer holds: with the default gate
+    # (which fades the large innovations in instead of locking the filter out) and
+    # without a gate alike, the velocity NIS is far above the 3 of a consistent
+    # filter and the tilt errors are several times those of closed loop
+    assert b["rms_ratio"] > 1.0 and b["rms_ratio_no_gate"] > 1.0
+    assert b["open"]["n_rejected"] < 0.05 * b["open"]["n_updates"]  # no lock-out
+    for run in (b["open"], b["open_no_gate"]):
+        assert run["nis_mean"]["gnss_vel"] > 2.0 * b["closed"]["nis_mean"]["gnss_vel"]
+        assert np.all(run["att_rms_deg"][:2] > 2.0 * b["closed"]["att_rms_deg"][:2])
 
 
 def test_zupt_heading(tmp_path):

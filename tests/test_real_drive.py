@@ -64,8 +64,11 @@ def drive():
 
 @pytest.fixture(scope="module")
 def no_outage_run(example):
-    """The whole drive with GNSS throughout (about 5-10 s)."""
-    return example.run(example.DriveSetup(with_outages=False))
+    """The whole drive with GNSS throughout (about 5-10 s), ungated: the residual tests
+    below check the filter's model against every RTK fix. (With the default gate, 4 of
+    the 2184 position fixes are rejected, at 44.5 s and 496.5 s, and the third of each
+    pair is recovered: docs/reliability.md.)"""
+    return example.run(example.DriveSetup(with_outages=False, gnss_gate=1.0))
 
 
 @pytest.fixture(scope="module")

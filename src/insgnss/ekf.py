@@ -38,14 +38,13 @@ Times: a measurement applies at the filter's time if it is within
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import LinAlgError, cho_factor, cho_solve
+from scipy.linalg import LinAlgError, cho_factor, cho_solve, solve_triangular
 from scipy.signal import lfilter
 
 from . import earth, runner
@@ -58,7 +57,7 @@ from .errors import (
     transition_unchecked,
     with_turn_on,
 )
-from .gating import DEFAULT_GATES, Gate, GateWarning
+from .gating import DEFAULT_GATES, Gate, fading_scale
 from .imu import ImuSpec
 from .measurements import TIME_TOLERANCE_S, Measurement, correct_state
 from .results import FilterResult, UpdateResult
@@ -105,6 +104,16 @@ class InitialSigmas:
                 f"Expected attitude sigmas in radians, got tilt_rad={self.tilt_rad!r}, "
                 f"yaw_rad={self.yaw_rad!r} (degrees passed?)"
             )
+        for name, limit, unit in (("position_m", 1e7, "m"), ("velocity_mps", 1e4, "m/s"),
+                                  ("accel_bias_mps2", 100.0, "m/s^2"),
+                                  ("gyro_bias_radps", 30.0, "rad/s"), ("gravity_mps2", 1.0,
+                                                                      "m/s^2")):
+            value = getattr(self, name)
+            if value is not None and value > limit:
+                raise ValueError(
+                    f"Expected `{name}` at most {limit:g} {unit} (a larger initial sigma is not "
+                    f"a navigation uncertainty), got {value:.4g}"
+                )
 
 
 @dataclass(frozen=True)
@@ -172,10 +181,28 @@ class FilterConfig:
     include_gamma : bool
         Keep ``Gamma dx`` in ``F`` (default; the seed's (6.5) drops it).
     gates : mapping of str to float
-        Gate probability per measurement kind, in (0, 1]: reject when the NIS
-        exceeds the chi-square quantile of that probability; 1.0 disables the
-        gate. Given kinds update :data:`insgnss.gating.DEFAULT_GATES`; the
-        attribute holds the merged, read-only mapping.
+        Gate probability per measurement kind, in (0, 1]: the NIS up to the
+        chi-square quantile of that probability is an ordinary update (1.0: no
+        gate, every measurement is applied). Given kinds update
+        :data:`insgnss.gating.DEFAULT_GATES` and must be kinds of
+        :class:`~insgnss.measurements.Measurement` subclasses; the attribute
+        holds the merged, read-only mapping.
+    gate_outlier_tail : float
+        Beyond the gate and up to ``chi2_m(1 - gate_outlier_tail)`` a
+        measurement is faded in (the navigation blocks of ``P`` inflated until it
+        passes); beyond, it is an outlier and rejected (:mod:`insgnss.gating`,
+        docs/reliability.md).
+    gate_max_inflation : float
+        Largest factor by which a fading update may inflate the navigation
+        blocks of ``P`` (> 1); a measurement that needs more is rejected: its
+        innovation is mostly its own noise, not the filter's error.
+    gate_recover_after : int
+        After this many rejections in a row of one kind whose innovations agree
+        with each other, the next is applied with a fading update (the filter,
+        not the measurements, is wrong); 0 never recovers.
+    gate_persistence : float
+        How closely the rejected innovations must agree for a recovery: their
+        scatter relative to their mean, whitened by ``R``.
     initial : InitialSigmas
         Initial uncertainty, when no ``P0`` is given.
     gravitation : callable, optional
@@ -185,16 +212,6 @@ class FilterConfig:
         are always counted).
     aux : tuple of AuxModel
         Models of auxiliary blocks of the layout (receiver clock, ...).
-    gate_reset_after : int
-        If > 0: after this many consecutive rejections of one kind, the next
-        measurement of that kind is applied regardless of its NIS (a
-        :class:`~insgnss.gating.GateWarning` is issued and the update is marked
-        ``forced``), after widening ``P`` by the innovation along the measured
-        directions (``P += H^+ nu nu^T H^+T``), so that the state moves to it:
-        the way out of a lock-out in which an overconfident filter rejects
-        every measurement that would correct it. It also lets outliers in;
-        docs/filter.md reports its effect on the real drive. 0 (default) never
-        forces.
 
     Raises
     ------
@@ -202,8 +219,9 @@ class FilterConfig:
         ``imu`` not an ImuSpec, ``layout`` not a StateLayout.
     ValueError
         A layout with ``dg_e`` but no ``gravity``; negative ``cov_step_s`` or
-        ``f_smoothing_s``; a gate probability outside (0, 1]; a negative or
-        fractional ``gate_reset_after``; an aux block not in the layout.
+        ``f_smoothing_s``; a gate probability outside (0, 1] or for a kind no
+        measurement has; gate parameters out of range; an aux block not in the
+        layout.
     """
 
     imu: ImuSpec
@@ -218,7 +236,10 @@ class FilterConfig:
     gravitation: GravityFn | None = None
     warn_on_reject: bool = False
     aux: tuple[AuxModel, ...] = ()
-    gate_reset_after: int = 0
+    gate_outlier_tail: float = 1e-9
+    gate_max_inflation: float = 100.0
+    gate_recover_after: int = 2
+    gate_persistence: float = 0.25
     state_layout: StateLayout = field(init=False)
 
     def __post_init__(self) -> None:
@@ -235,11 +256,47 @@ class FilterConfig:
             raise ValueError("Expected `gravity` (a GravitySpec) for a layout with 'dg_e'")
         positive(self.cov_step_s, "cov_step_s", allow_zero=True)
         positive(self.f_smoothing_s, "f_smoothing_s", allow_zero=True)
-        # the gate validates the probabilities and gate_reset_after
-        object.__setattr__(self, "gates", Gate(self.gates, self.gate_reset_after).probabilities)
+        if not isinstance(self.gates, Mapping):
+            raise TypeError(
+                "Expected `gates` to be a mapping of measurement kind to gate probability, "
+                f"got {type(self.gates).__name__}"
+            )
+        if not (isinstance(self.gate_max_inflation, int | float)
+                and self.gate_max_inflation > 1.0):
+            raise ValueError(
+                f"Expected `gate_max_inflation` > 1, got {self.gate_max_inflation!r}"
+            )
+        known = _measurement_kinds()
+        unknown = sorted(k for k in self.gates if k not in known)
+        if unknown:
+            raise ValueError(
+                f"Expected `gates` keys to be measurement kinds ({', '.join(sorted(known))}), "
+                f"got {', '.join(map(repr, unknown))}"
+            )
+        # the gate validates the probabilities and its parameters
+        object.__setattr__(self, "gates", self.make_gate().probabilities)
         for a in self.aux:
             if a.block not in lay.names:
                 raise ValueError(f"Expected aux block {a.block!r} in the layout {lay.names}")
+
+
+    def make_gate(self) -> Gate:
+        """A new :class:`~insgnss.gating.Gate` with this configuration's policy."""
+        return Gate(self.gates, outlier_tail=self.gate_outlier_tail,
+                    recover_after=self.gate_recover_after, persistence=self.gate_persistence,
+                    warn_each=self.warn_on_reject)
+
+
+def _measurement_kinds() -> set[str]:
+    """Every kind a Measurement subclass defined so far declares, and the gated defaults."""
+    kinds = set(DEFAULT_GATES)
+    todo: list[type] = [Measurement]
+    while todo:
+        cls = todo.pop()
+        kinds.add(getattr(cls, "kind", ""))
+        todo.extend(cls.__subclasses__())
+    kinds.discard("measurement")
+    return kinds
 
 
 def initial_covariance(nav: NavState, config: FilterConfig) -> NDArray[np.float64]:
@@ -413,7 +470,8 @@ class ErrorStateEKF:
         for ``dg_e``); current once :attr:`P` or :meth:`flush` has propagated
         the pending IMU data.
     gate : Gate
-        The innovation gate (``config.gates``, ``config.gate_reset_after``).
+        The innovation gate (:meth:`FilterConfig.make_gate`); its counts are the
+        run's health (:attr:`insgnss.results.FilterResult.health`).
     aux_nominal : dict of str to ndarray
         Nominal values of the auxiliary blocks, propagated with each block's
         ``Phi`` in both modes and corrected by feedback in closed loop.
@@ -470,7 +528,12 @@ class ErrorStateEKF:
         self._beta_a = 1.0 / config.imu.accel_bias_tau
         self._beta_w = 1.0 / config.imu.gyro_bias_tau
         self.last_transition: NDArray[np.float64] | None = None
-        self.gate = Gate(config.gates, config.gate_reset_after)
+        self.gate = config.make_gate()
+        #: the states a fading update inflates: navigation and auxiliary (receiver) blocks
+        self._fade_index = np.concatenate(
+            [np.arange(self.layout[b].start, self.layout[b].stop)
+             for b in ("dx_e", "dv_e", "psi_e", *(a.block for a in config.aux))]
+        )
         self.aux_nominal: dict[str, NDArray[np.float64]] = {
             a.block: np.array(a.nominal0, dtype=float) for a in config.aux
         }
@@ -675,9 +738,10 @@ class ErrorStateEKF:
         The measurement's time must equal :attr:`t` (to
         :data:`~insgnss.measurements.TIME_TOLERANCE_S`); use :meth:`run`, or
         split the IMU interval, to reach a time between samples. The gate
-        (:attr:`gate`) decides: a rejected measurement changes nothing and is
-        reported; a forced one (``gate_reset_after``) is applied after ``P`` is
-        widened by the innovation along the measured directions.
+        (:attr:`gate`) decides: an ordinary update, a fading update (``P``
+        inflated on the navigation blocks until the measurement passes the
+        gate), a rejection (nothing changes; it is reported) or a recovery
+        after consistent rejections (:mod:`insgnss.gating`).
 
         In closed loop the estimate is fed back after the update; with
         ``feedback=False`` it stays in ``x`` (the next update's innovation is
@@ -687,7 +751,8 @@ class ErrorStateEKF:
         Returns
         -------
         UpdateResult
-            A forced update reports the NIS and ``S`` that failed the gate.
+            A faded or recovered update reports the NIS and ``S`` of the prior
+            before the inflation, and the inflation (``widening``).
 
         Raises
         ------
@@ -712,39 +777,36 @@ class ErrorStateEKF:
         new = joseph_update(self.x, self._P, nu, H, R)
         S, nis = new.S, new.nis
         kind = measurement.kind
-        verdict = self.gate.judge(kind, nis, len(nu))
+        whitened = solve_triangular(np.linalg.cholesky(R), nu, lower=True)
+        action = self.gate.decide(kind, nis, whitened)
         widening = None
-        if verdict.forced:
-            # the filter was overconfident by about nu: widen P along the measured
-            # directions by the innovation (minimum-norm map H^+) and update again,
-            # so that the state moves to the measurement
-            Hp = np.linalg.pinv(H)
-            widening = Hp @ np.outer(nu, nu) @ Hp.T
-            self._P = self._P + widening
-            # the record keeps the NIS and S that failed the gate
-            new = joseph_update(self.x, self._P, nu, H, R)
-            warnings.warn(
-                f"{kind} at t = {measurement.t:.3f} s applied despite NIS {nis:.3g} after "
-                f"{verdict.rejections} consecutive rejections (gate_reset_after)",
-                GateWarning,
-                stacklevel=2,
+        if action in ("fade", "recover"):
+            # the filter is overconfident: inflate the navigation blocks of P until
+            # the measurement passes the gate, then apply it (docs/reliability.md)
+            fade = fading_scale(
+                self._P, H, R, nu, self._fade_index, self.gate.threshold(kind, len(nu)),
+                lambda_max=self.config.gate_max_inflation if action == "fade" else 1e12,
             )
-        if not verdict.accepted:
-            if self.config.warn_on_reject:
-                warnings.warn(
-                    f"{kind} at t = {measurement.t:.3f} s rejected: NIS {nis:.3g}",
-                    GateWarning,
-                    stacklevel=2,
-                )
-            return UpdateResult(kind, measurement.t, nu, S, nis, False, np.zeros(lay.dim))
+            if fade is None:  # no plausible inflation explains it: an outlier after all
+                action = "reject"
+            else:
+                d = fade[1]
+                faded = d[:, None] * self._P * d[None, :]
+                widening = faded - self._P
+                self._P = faded
+                new = joseph_update(self.x, self._P, nu, H, R)
+        self.gate.record(kind, measurement.t, nis, whitened, action)
+        if action == "reject":
+            return UpdateResult(kind, measurement.t, nu, S, nis, False, np.zeros(lay.dim),
+                                action)
         self._P = new.P
         if measurement.rest_tolerance_mps2 is not None:
             self._rest = (self.t, measurement.rest_tolerance_mps2)
         self.x = new.x
         if feedback:
             self.feedback()
-        return UpdateResult(kind, measurement.t, nu, S, nis, True, new.dx, verdict.forced,
-                            widening)
+        # the record keeps the NIS and S of the prior before any fading
+        return UpdateResult(kind, measurement.t, nu, S, nis, True, new.dx, action, widening)
 
     def feedback(self) -> None:
         """Closed loop: feed the estimate in ``x`` back and reset it (no-op in open loop).

@@ -15,9 +15,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import StateLayout
+from .gating import KindHealth
 from .strapdown import NavSeries
 
-__all__ = ["UpdateResult", "InnovationRecord", "SmootherRecords", "FilterResult"]
+__all__ = ["UpdateResult", "InnovationRecord", "SmootherRecords", "Health", "FilterResult"]
 
 
 @dataclass(frozen=True)
@@ -31,8 +32,9 @@ class UpdateResult:
     nis: float  #: normalised innovation squared
     accepted: bool
     dx: NDArray[np.float64]  #: the state correction K nu (zero when rejected)
-    forced: bool = False  #: applied by ``gate_reset_after`` although the gate failed
-    widening: NDArray[np.float64] | None = None  #: what a forced update added to P
+    #: the gate's verdict: "update", "fade", "reject" or "recover" (:mod:`insgnss.gating`)
+    action: str = "update"
+    widening: NDArray[np.float64] | None = None  #: what a fading update added to P
 
 
 @dataclass(frozen=True)
@@ -44,15 +46,16 @@ class InnovationRecord:
     S: NDArray[np.float64]  #: (m, d, d) innovation covariances
     nis: NDArray[np.float64]  #: (m,) normalised innovation squared
     accepted: NDArray[np.bool_]  #: (m,)
-    forced: NDArray[np.bool_] | None = None  #: (m,) applied by ``gate_reset_after``
+    #: (m,) the gate's verdicts, "update", "fade", "reject" or "recover"
+    action: NDArray[np.str_] | None = None
 
     @property
     def n_rejected(self) -> int:
         return int((~self.accepted).sum())
 
-    @property
-    def n_forced(self) -> int:
-        return 0 if self.forced is None else int(self.forced.sum())
+    def count(self, action: str) -> int:
+        """Measurements with one of the gate's verdicts."""
+        return 0 if self.action is None else int((self.action == action).sum())
 
 
 @dataclass(frozen=True)
@@ -67,8 +70,8 @@ class SmootherRecords:
     t : ndarray, shape (m,)
         Record times [s].
     P_prior, P_post : ndarray, shape (m, dim, dim)
-        Covariance before and after the updates at ``t[k]`` (a forced update's
-        widening, ``gate_reset_after``, is part of the prior).
+        Covariance before and after the updates at ``t[k]`` (the inflation of a
+        fading update, :mod:`insgnss.gating`, is part of the prior).
     Phi : ndarray, shape (m, dim, dim)
         Transition from record ``k - 1`` to ``k`` (``Phi[0]``: from the start of
         the run).
@@ -85,6 +88,36 @@ class SmootherRecords:
     x_prior: NDArray[np.float64]
     x_post: NDArray[np.float64]
     dx: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Health:
+    """How a run went: the gate's verdicts per kind and the conditioning of ``P``.
+
+    Attributes
+    ----------
+    kinds : dict of str to KindHealth
+        Per measurement kind: counts of ordinary, fading, recovered and rejected
+        updates, and the mean NIS against its 95 % interval
+        (:class:`insgnss.gating.KindHealth`).
+    min_eigenvalue_P : float
+        Smallest eigenvalue of ``P`` over the records (> 0 while ``P`` stays
+        positive definite).
+    """
+
+    kinds: dict[str, KindHealth]
+    min_eigenvalue_P: float
+
+    def __str__(self) -> str:
+        lines = [f"{'kind':<12} {'n':>6} {'updated':>8} {'faded':>6} {'recovered':>9} "
+                 f"{'rejected':>8}  NIS mean [95 % interval]"]
+        for kind, h in self.kinds.items():
+            lo, hi = h.nis_interval
+            flag = "" if h.consistent else "  (outside)"
+            lines.append(f"{kind:<12} {h.n:>6} {h.updated:>8} {h.faded:>6} {h.recovered:>9} "
+                         f"{h.rejected:>8}  {h.nis_mean:.2f} [{lo:.2f}, {hi:.2f}]{flag}")
+        lines.append(f"smallest eigenvalue of P: {self.min_eigenvalue_P:.3g}")
+        return "\n".join(lines)
 
 
 @dataclass(frozen=True)
@@ -128,6 +161,9 @@ class FilterResult:
     aux : dict of str to ndarray
         Estimates of the auxiliary blocks (e.g. the receiver clock) at ``t_epoch``,
         shape (m, size) each: the nominal value corrected by ``x``.
+    health : Health
+        What the gate did per measurement kind, and the smallest eigenvalue of
+        ``P`` at the records.
     """
 
     nav: NavSeries
@@ -148,6 +184,7 @@ class FilterResult:
     layout: StateLayout
     closed_loop: bool
     aux: dict[str, NDArray[np.float64]] = field(default_factory=dict)
+    health: Health | None = None
 
     @property
     def rejected(self) -> list[tuple[str, float, float]]:

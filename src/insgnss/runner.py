@@ -28,8 +28,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._validate import as_array, increasing_times, positive
 from .errors import StateLayout
+from .gating import Gate
 from .measurements import TIME_TOLERANCE_S, Measurement, correct_state
-from .results import FilterResult, InnovationRecord, SmootherRecords, UpdateResult
+from .results import FilterResult, Health, InnovationRecord, SmootherRecords, UpdateResult
 from .strapdown import NavSeries, NavState
 
 __all__ = ["StepFilter", "Split", "split_at", "Recorder", "run"]
@@ -48,6 +49,9 @@ class StepFilter(Protocol):
 
     @property
     def closed_loop(self) -> bool: ...
+
+    @property
+    def gate(self) -> Gate: ...
 
     @property
     def P(self) -> NDArray[np.float64]: ...
@@ -193,6 +197,7 @@ class Recorder:
         self.dx: list[NDArray] = []
         self._dx_acc = np.zeros(lay.dim)
         self._phi_acc = np.eye(lay.dim)
+        self.min_eig = np.inf
 
     def start(self) -> None:
         """Record the filter's state at the start of the run."""
@@ -250,7 +255,7 @@ class Recorder:
         """Record one update of the event."""
         self.innov.setdefault(res.kind, []).append(res)
         if self.store and res.widening is not None:
-            # the smoother must see the prior the forced update was computed from
+            # the smoother must see the prior a fading update was computed from
             self.P_prior[-1] = self.P_prior[-1] + res.widening
         self._dx_acc = self._dx_acc + res.dx
 
@@ -281,6 +286,7 @@ class Recorder:
             self.nav_r[-1][-1] = s.r_e
             self.nav_v[-1][-1] = s.v_e
             self.nav_C[-1][-1] = s.C_pe
+        self.min_eig = min(self.min_eig, float(np.linalg.eigvalsh(P)[0]))
         if self.store:
             self.P_post.append(P.copy())
             self.dx.append(self._dx_acc.copy())
@@ -300,7 +306,7 @@ class Recorder:
                 np.array([u.S for u in lst]),
                 np.array([u.nis for u in lst]),
                 np.array([u.accepted for u in lst], dtype=bool),
-                np.array([u.forced for u in lst], dtype=bool),
+                np.array([u.action for u in lst]),
             )
         smoother = None
         if self.store:
@@ -332,7 +338,28 @@ class Recorder:
             smoother=smoother,
             layout=kf.layout,
             closed_loop=kf.closed_loop,
+            health=Health(kf.gate.health(), self.min_eig),
         )
+
+
+def _windows(outages: object) -> list[tuple[float, float]]:
+    """``outages`` as a list of (start, end), each finite and increasing."""
+    if isinstance(outages, str) or not isinstance(outages, Iterable):
+        raise TypeError(f"Expected `outages` to be a list of (start, end), got {outages!r}")
+    out = []
+    for w in outages:
+        if isinstance(w, str) or not isinstance(w, Sequence) or len(w) != 2:
+            raise TypeError(
+                f"Expected `outages` to be a list of (start, end) pairs, got an item {w!r} "
+                "(one window must be written [(start, end)])"
+            )
+        a, b = float(w[0]), float(w[1])
+        if not (np.isfinite(a) and np.isfinite(b)) or b <= a:
+            raise ValueError(
+                f"Expected each of `outages` to be finite with start < end, got ({a!r}, {b!r})"
+            )
+        out.append((a, b))
+    return out
 
 
 def run(
@@ -376,21 +403,42 @@ def run(
     if t[0] <= kf.t:
         raise ValueError(f"Expected `t[0]` > the filter time {kf.t!r}, got {t[0]!r}")
     positive(record_interval_s, "record_interval_s", allow_zero=True)
-    if output_every < 1:
-        raise ValueError(f"Expected `output_every` >= 1, got {output_every!r}")
+    if isinstance(output_every, bool) or not isinstance(output_every, int | np.integer) \
+            or output_every < 1:
+        raise ValueError(f"Expected `output_every` to be an int >= 1, got {output_every!r}")
     t0 = kf.t  # the run's time origin: tolerances apply to times relative to it
     t_rel = t - t0
     t_end = float(t_rel[-1])
-    meas = sorted(measurements, key=lambda m: m.t)
-    for m in meas:
+    if isinstance(measurements, Measurement) or not isinstance(measurements, Iterable):
+        raise TypeError(
+            "Expected `measurements` to be a list (or other iterable) of Measurement, got "
+            f"{type(measurements).__name__}"
+        )
+    meas = list(measurements)
+    for i, m in enumerate(meas):
         if not isinstance(m, Measurement):
-            raise TypeError(f"Expected Measurement objects, got {type(m).__name__}")
+            raise TypeError(
+                f"Expected `measurements` to hold Measurement objects, got "
+                f"{type(m).__name__} at index {i}"
+            )
+    meas.sort(key=lambda m: m.t)
+    for m in meas:
         if not -TIME_TOLERANCE_S <= m.t - t0 <= t_end + TIME_TOLERANCE_S:
             raise ValueError(
                 f"Expected measurement times inside the IMU span [{t0}, {float(t[-1])}], "
                 f"got a {m.kind} at t = {m.t!r}"
             )
-    windows = [(float(a), float(b)) for a, b in outages]
+    windows = _windows(outages)
+    if isinstance(outage_kinds, str):
+        raise TypeError(f"Expected `outage_kinds` to be a sequence of kinds, got {outage_kinds!r}")
+    known = {m.kind for m in meas} | {"gnss_pos", "gnss_vel", "known_point", "pseudorange",
+                                       "range_rate"}
+    unknown = sorted(set(outage_kinds) - known)
+    if unknown:
+        raise ValueError(
+            f"Expected `outage_kinds` to be measurement kinds ({', '.join(sorted(known))}), "
+            f"got {', '.join(map(repr, unknown))}"
+        )
     withheld = 0
     if windows:
         keep = []
@@ -441,4 +489,5 @@ def run(
             mi += 1
         kf.feedback()
         rec.posterior()
+    kf.gate.finish()
     return rec.finish(withheld, windows)

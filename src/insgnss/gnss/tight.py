@@ -40,13 +40,13 @@ What the module provides
   ``Phi``, ``Qd`` and its :class:`~insgnss.ekf.AuxModel`;
 - :class:`Pseudorange`, :class:`RangeRate`: the measurements (kinds
   ``"pseudorange"``, ``"range_rate"``; gate them with :data:`TIGHT_GATES`);
-- :class:`GnssObservables`, :func:`simulate_observables`: raw observables per
-  epoch and satellite, and their simulation along a trajectory;
-- :func:`build_measurements`: observables plus ephemerides to measurements;
-- :func:`single_point`, :func:`point_measurements`: the least-squares receiver
-  solution and the loosely coupled measurements made from it;
+- :func:`build_measurements`: observables (:class:`insgnss.gnss.observables.GnssObservables`)
+  plus ephemerides to measurements;
 - :func:`initial_clock`, :func:`clock_covariance`, :func:`tight_filter`: the
   clock initialisation from the first epoch and a configured filter.
+
+The least-squares receiver solution is :mod:`insgnss.gnss.spp`; simulated
+observables come from :func:`insgnss.sim.gnss.simulate_observables`.
 
 Times: the measurement time ``t`` is the filter's time axis; ``tow`` is the GPS
 time of reception (seconds of week) the satellite geometry is computed for. The

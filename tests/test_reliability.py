@@ -1,0 +1,78 @@
+"""The gate on the shipped real drive: default gating, and the lock-out trigger.
+
+``docs/reliability.md`` gives the policy and these figures. The ungated run of
+the same drive scored 2.874 m (15 s outages) and 8.134 m (30 s outages) as the
+RMS of the per-outage largest horizontal error before the policy existed; with
+a plain chi-square gate (0.9999) it scored 3.081 m and 8.250 m, 325 and 392 fixes
+rejected. The default gating must be no worse than ungated.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from insgnss.gating import GateWarning
+
+pytestmark = pytest.mark.slow  # the real drive, several runs: about a minute
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def _real_drive():
+    spec = importlib.util.spec_from_file_location("real_drive", EXAMPLES / "real_drive.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["real_drive"] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+rd = _real_drive()
+
+
+@pytest.mark.parametrize(("outage_s", "gnss_s", "ungated_m"), [(15.0, 30.0, 2.874),
+                                                                (30.0, 60.0, 8.134)])
+def test_default_gates_are_no_worse_than_no_gate(outage_s, gnss_s, ungated_m):
+    """Default gates on; the score may not exceed the ungated one (to its printed mm)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", GateWarning)  # no kind is locked out
+        r = rd.run(rd.DriveSetup(outage_s=outage_s, gnss_s=gnss_s))
+    assert r.summary.horizontal_rms_m <= ungated_m + 0.0005
+    h = r.result.health.kinds
+    assert h["gnss_pos"].rejected + h["gnss_vel"].rejected < 0.01 * (h["gnss_pos"].n
+                                                                     + h["gnss_vel"].n)
+    assert r.result.health.min_eigenvalue_P > 0.0
+
+
+def _recovery_s(r) -> float:
+    """Seconds after the outage until the position innovations stay below 1 m for 5 s."""
+    end = r.outages[0][1]
+    rec = r.result.innovations["gnss_pos"]
+    after = rec.t > end
+    t, n = rec.t[after] - end, np.linalg.norm(rec.nu[after], axis=1)
+    for k in range(len(t)):
+        window = (t >= t[k]) & (t < t[k] + 5.0)
+        if np.all(n[window] < 1.0):
+            return float(t[k])
+    return np.inf
+
+
+@pytest.mark.parametrize("start_s", [100.0, 300.0])
+def test_a_lock_out_trigger_recovers_within_10_s(start_s):
+    """A 40 s outage, then every fix 30 m east of the truth (a receiver reset): a
+    plain gate locks the filter out (and says so); the default policy rejects two
+    fixes, recovers with the third and follows the fixes within 10 s of GNSS."""
+    setup = rd.DriveSetup(lock_trigger=(start_s, 40.0, 30.0))
+    with pytest.warns(GateWarning, match="gnss_pos"):
+        plain = rd.run(rd.DriveSetup(lock_trigger=(start_s, 40.0, 30.0), gate_recover_after=0))
+    assert _recovery_s(plain) > 10.0
+    r = rd.run(setup)
+    assert _recovery_s(r) <= 10.0
+    rec = r.result.innovations["gnss_pos"]
+    after = rec.action[rec.t > r.outages[0][1]]
+    assert list(after[:4]) == ["reject", "reject", "recover", "update"]
