@@ -76,3 +76,34 @@ def test_a_lock_out_trigger_recovers_within_10_s(start_s):
     rec = r.result.innovations["gnss_pos"]
     after = rec.action[rec.t > r.outages[0][1]]
     assert list(after[:4]) == ["reject", "reject", "recover", "update"]
+
+
+def test_a_receiver_reset_is_followed_and_left_by_its_documented_policy():
+    """Simulated drive, tactical IMU, 1 Hz fixes; from 100 s to 130 s every fix is
+    50 m north (a receiver reset). Policy: two fixes rejected, the third recovered, the
+    shifted fixes followed; at the end the same back. 10 s after the reset ends the
+    position error is back inside 3 sigma (it was inside before the reset)."""
+    import dataclasses
+
+    from insgnss import ekf
+    from insgnss.analysis.report import navigation_errors
+    from insgnss.imu import TACTICAL
+    from insgnss.sim.scenarios import car_drive
+
+    sc = car_drive(200.0, TACTICAL, rng=5)
+    north = sc.truth0.C_ne[:, 0]
+    meas = [dataclasses.replace(m, r_e=m.r_e + 50.0 * north)
+            if m.kind == "gnss_pos" and 100.0 <= m.t < 130.0 else m for m in sc.measurements]
+    res = ekf.ErrorStateEKF(sc.truth0, ekf.FilterConfig(TACTICAL)).run(
+        sc.t, sc.dtheta_p, sc.dv_p, meas, output_every=10)
+    rec = res.innovations["gnss_pos"]
+    start, end = (rec.t >= 100.0), (rec.t >= 130.0)
+    assert list(rec.action[start][:3]) == ["reject", "reject", "recover"]
+    assert list(rec.action[end][:3]) == ["reject", "reject", "recover"]
+    err = navigation_errors(res, sc.truth)
+    sig = res.sigma_ned
+    t_ep = res.t_epoch
+    for lo, hi in ((60.0, 99.0), (140.0, 200.0)):
+        k = (t_ep >= lo) & (t_ep <= hi)
+        e = np.array([np.interp(t_ep[k], err.t, err.pos_err_n[:, i]) for i in range(3)]).T
+        assert np.all(np.abs(e) < 3.0 * sig[k, :3]), (lo, hi)
