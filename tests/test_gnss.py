@@ -566,7 +566,7 @@ def test_read_rinex_nav_rejects_other_versions_and_blank_fields(tmp_path: Path) 
     lines[2] = lines[2][:23] + " " * 19 + lines[2][42:]  # blank eccentricity
     p = tmp_path / "blank.rnx"
     p.write_text(_nav_header() + "\n".join(lines) + "\n")
-    with pytest.raises(ValueError, match="blank.rnx:3: .*G04 has blank fields"):
+    with pytest.raises(ValueError, match="blank.rnx, line 3: .*G04 has blank fields"):
         read_rinex_nav(p)
 
 

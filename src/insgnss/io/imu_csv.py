@@ -34,9 +34,9 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._text import PathLike, is_float, line_error, read_lines
 from .._validate import as_array, increasing_times, readonly
-from ..gnss.time import gps_time
-from ._text import PathLike, is_float, line_error, read_lines
+from ..gnss.time import SECONDS_PER_WEEK, gps_time
 
 __all__ = [
     "ImuHygiene",
@@ -167,8 +167,12 @@ def _clean_imu(
     dt_tolerance: float,
     gap_factor: float,
     allow_duplicate_times: bool,
+    max_gap_s: float | None,
 ) -> tuple[NDArray[np.bool_], ImuHygiene]:
     """Check the times, count the hygiene figures, choose the rows to keep."""
+    if t.size == 0:
+        cut = f" ({n_cut} cut line{'s' if n_cut != 1 else ''} dropped)" if n_cut else ""
+        raise ValueError(f"{name}: the file has a header but no data rows{cut}")
     d = np.diff(t)
     if np.any(d < 0):
         k = int(np.argmax(d < 0)) + 1
@@ -192,6 +196,22 @@ def _clean_imu(
         n_irr = int(np.count_nonzero(np.abs(dk - med) > dt_tolerance * med))
         n_gap = int(np.count_nonzero(dk > gap_factor * med))
         dmin, dmax = float(dk.min()), float(dk.max())
+        limit = max(_MIN_GAP_S, _GAP_MEDIANS * med) if max_gap_s is None else max_gap_s
+        if dmax > limit:
+            j = int(np.argmax(dk > limit))
+            lk = linenos[keep]
+            how = (
+                f"the default max(1 s, {_GAP_MEDIANS:g} x the median interval {med:.6g} s)"
+                if max_gap_s is None else "`max_gap_s`"
+            )
+            raise line_error(
+                name, int(lk[j + 1]),
+                f"a gap of {float(dk[j]):.6g} s in the samples, from t = {float(tk[j]):.6f} s "
+                f"(line {int(lk[j])}) to t = {float(tk[j + 1]):.6f} s, longer than {limit:.6g} s "
+                f"({how}); integrating across it would treat it as one interval. Split the "
+                "log there, or pass max_gap_s=np.inf to accept gaps (they are counted in "
+                "hygiene.n_gaps)",
+            )
     else:
         med = dmin = dmax = float("nan")
         n_irr = n_gap = 0
@@ -218,8 +238,14 @@ def _clean_imu(
     return keep, hyg
 
 
-def _check_policy(repeated: str, dt_tolerance: float, gap_factor: float) -> tuple[float, float]:
-    if repeated not in ("drop", "keep"):
+def _check_policy(
+    repeated: str,
+    dt_tolerance: float,
+    gap_factor: float,
+    max_gap_s: float | None,
+    check_units: bool,
+) -> tuple[float, float, float | None]:
+    if not isinstance(repeated, str) or repeated not in ("drop", "keep"):
         raise ValueError(f"Expected `repeated` to be 'drop' or 'keep', got {repeated!r}")
     tol = float(as_array(dt_tolerance, "dt_tolerance", ()))
     gap = float(as_array(gap_factor, "gap_factor", ()))
@@ -227,7 +253,100 @@ def _check_policy(repeated: str, dt_tolerance: float, gap_factor: float) -> tupl
         raise ValueError(f"Expected `dt_tolerance` to be positive, got {tol!r}")
     if not gap > 1:
         raise ValueError(f"Expected `gap_factor` to be greater than 1, got {gap!r}")
-    return tol, gap
+    limit: float | None = None
+    if max_gap_s is not None:
+        if isinstance(max_gap_s, bool):
+            raise TypeError(f"Expected `max_gap_s` to be a number or None, got {max_gap_s!r}")
+        limit = float(as_array(max_gap_s, "max_gap_s", (), finite=False))
+        if not limit > 0:  # NaN included; np.inf accepted
+            raise ValueError(
+                f"Expected `max_gap_s` to be a positive number of seconds, np.inf or None, "
+                f"got {max_gap_s!r}"
+            )
+    if not isinstance(check_units, (bool, np.bool_)):
+        raise TypeError(f"Expected `check_units` to be True or False, got {check_units!r}")
+    return tol, gap, limit
+
+
+# Gaps: an interval longer than max(_MIN_GAP_S, _GAP_MEDIANS * median) raises by default.
+_MIN_GAP_S = 1.0
+_GAP_MEDIANS = 50.0
+
+
+# Units: the mean |f| over the first _UNITS_WINDOW_S must lie in [_F_MIN_G, _F_MAX_G] g
+# (unless it is 0), and no angular rate may exceed _W_MAX.
+_G0 = 9.80665
+_UNITS_WINDOW_S = 2.0
+_F_MIN_G, _F_MAX_G = 0.2, 5.0
+_W_MAX = 30.0
+
+
+def _check_units(
+    name: str,
+    kind: str,
+    t: NDArray[np.float64],
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    linenos: NDArray[np.int64],
+    cols: tuple[str, ...],
+) -> None:
+    """Refuse specific forces far from g at the start and angular rates beyond 30 rad/s.
+
+    ``a, b`` are the specific force [m/s^2] and the angular rate [rad/s], or the
+    velocity [m/s] and angle [rad] increments (``kind == "increment"``), whose
+    rates are taken over each row's interval (the first row's interval is
+    unknown and not used).
+    """
+    override = "pass check_units=False if the data really are like this"
+    fcols, wcols = ", ".join(cols[:3]), ", ".join(cols[3:])
+    with np.errstate(over="ignore"):
+        if kind == "increment":
+            if t.size < 2:
+                return
+            dt = np.diff(t)
+            f, w, rows = a[1:] / dt[:, None], b[1:] / dt[:, None], np.arange(1, t.size)
+            quantity = "mean |dv|/dt"
+        else:
+            f, w, rows = a, b, np.arange(t.size)
+            quantity = "mean |f|"
+        window = t[rows] - t[rows[0]] <= _UNITS_WINDOW_S
+        f_norm = np.linalg.norm(f[window], axis=1)
+        w_norm = np.linalg.norm(w, axis=1)
+    mean_f = float(np.mean(f_norm))
+    lo, hi = _F_MIN_G * _G0, _F_MAX_G * _G0
+    if mean_f > 0 and not lo <= mean_f <= hi:
+        first, last = int(linenos[rows[0]]), int(linenos[rows[window][-1]])
+        if kind == "increment":
+            hint = (
+                "velocity increments in g, or over another interval than the row's?"
+                if mean_f < lo else
+                "rates (m/s^2) written as increments, or increments in cm/s?"
+            )
+        else:
+            hint = (
+                "accelerations in g?" if mean_f < lo else
+                "accelerations in cm/s^2 or mg?"
+            )
+        raise ValueError(
+            f"{name}, lines {first}-{last}: the specific force columns {fcols} give a "
+            f"{quantity} = {mean_f:.4g} m/s^2 over the first {_UNITS_WINDOW_S:g} s, outside "
+            f"[{_F_MIN_G:g} g, {_F_MAX_G:g} g] = [{lo:.3g}, {hi:.3g}] m/s^2 (about 9.8 m/s^2 "
+            f"is expected: {hint}); {override}"
+        )
+    if w_norm.size and not np.all(w_norm <= _W_MAX):
+        k = int(np.argmax(~(w_norm <= _W_MAX)))
+        c = int(np.argmax(np.abs(b[rows[k]])))
+        rate = f"|dtheta|/dt = {float(w_norm[k]):.4g}" if kind == "increment" else (
+            f"|omega| = {float(w_norm[k]):.4g}")
+        hint = (
+            "angle increments in degrees, or rates (rad/s) written as increments?"
+            if kind == "increment" else "deg/s?"
+        )
+        raise line_error(
+            name, int(linenos[rows[k]]),
+            f"the angular rate columns {wcols} give {rate} rad/s ({cols[3 + c]} = "
+            f"{float(b[rows[k], c])!r}), beyond {_W_MAX:g} rad/s ({hint}); {override}",
+        )
 
 
 def _parse_csv_rows(
@@ -259,14 +378,29 @@ def _parse_csv_rows(
     if not idx:
         return np.zeros((0, ncol)), linenos, n_cut
     try:
-        data = np.loadtxt([lines[i] for i in idx], delimiter=",", dtype=float, ndmin=2)
+        data = _loadtxt([lines[i] for i in idx])
     except ValueError:
-        i = next(i for i in idx if not _parses(lines[i], ncol))
+        # the first line that does not parse, by the strict rule, else by loadtxt's own
+        i = next((i for i in idx if not _parses(lines[i], ncol)), -1)
+        if i < 0:
+            i = next(i for i in idx if not _loads(lines[i]))
         raise line_error(name, i + 1, f"a field of {lines[i].strip()!r} is not a number") from None
     if not np.all(np.isfinite(data)):
         r = int(np.argwhere(~np.isfinite(data))[0, 0])
         raise line_error(name, int(linenos[r]), "a field is not finite (nan or inf)")
     return data, linenos, n_cut
+
+
+def _loadtxt(rows: list[str]) -> NDArray[np.float64]:
+    return np.loadtxt(rows, delimiter=",", dtype=float, ndmin=2, comments=None)
+
+
+def _loads(line: str) -> bool:
+    try:
+        _loadtxt([line])
+    except ValueError:
+        return False
+    return True
 
 
 def _parses(line: str, ncol: int) -> bool:
@@ -298,6 +432,8 @@ def read_imu_csv(
     repeated: Literal["keep", "drop"] = "keep",
     dt_tolerance: float = 0.25,
     gap_factor: float = 1.5,
+    max_gap_s: float | None = None,
+    check_units: bool = True,
 ) -> ImuLog | ImuIncrementLog:
     """Read an IMU file in this library's CSV format (see the module docstring).
 
@@ -314,7 +450,18 @@ def read_imu_csv(
         An interval is irregular when it differs from the median interval by
         more than this fraction of it.
     gap_factor : float
-        An interval longer than this multiple of the median is a gap.
+        An interval longer than this multiple of the median is a gap, counted
+        in ``hygiene.n_gaps``.
+    max_gap_s : float or None
+        The longest interval accepted [s]; a longer one raises. None (default):
+        ``max(1 s, 50 * median interval)``; ``np.inf``: accept every gap (they
+        are only counted).
+    check_units : bool
+        Check that the values look like SI units (default True): the mean
+        ``|f|`` over the first 2 s (increments: ``|dv|/dt``) must lie in
+        [0.2 g, 5 g] unless it is 0, and no angular rate (increments:
+        ``|dtheta|/dt``) may exceed 30 rad/s. False skips both checks, for
+        exotic data (free fall, a centrifuge, a spinning projectile).
 
     Returns
     -------
@@ -326,7 +473,16 @@ def read_imu_csv(
     ValueError
         Naming the file and line: an unknown, missing or repeated column, a
         truncated line, a value that is not a finite number, a time that does
-        not increase strictly.
+        not increase strictly, a gap longer than ``max_gap_s``, values that
+        fail the unit check. Naming the file: a file that is not text (a NUL
+        byte, bytes that are not UTF-8), broken gzip content, a header with no
+        data rows.
+    FileNotFoundError
+        The file does not exist; the exception is also a ``ValueError``.
+
+    Notes
+    -----
+    A UTF-8 byte-order mark at the start of the file is ignored.
 
     Examples
     --------
@@ -336,7 +492,7 @@ def read_imu_csv(
     >>> float(read_imu_csv(p).f_s[1, 2])
     -9.8
     """
-    tol, gap = _check_policy(repeated, dt_tolerance, gap_factor)
+    tol, gap, limit = _check_policy(repeated, dt_tolerance, gap_factor, max_gap_s, check_units)
     name, lines = read_lines(path)
     h, cols = _header(name, lines, comments=True)
     for c in cols:
@@ -371,9 +527,11 @@ def read_imu_csv(
     vals = np.column_stack([data[:, cols.index(c)] for c in want]).reshape(-1, 6)
     keep, hyg = _clean_imu(
         name, t, vals, linenos, n_rows=len(t), n_cut=0, repeated=repeated,
-        dt_tolerance=tol, gap_factor=gap, allow_duplicate_times=False,
+        dt_tolerance=tol, gap_factor=gap, allow_duplicate_times=False, max_gap_s=limit,
     )
     t, vals = t[keep], vals[keep]
+    if check_units:
+        _check_units(name, kind, t, vals[:, :3], vals[:, 3:], linenos[keep], want)
     a, b = readonly(vals[:, :3].copy()), readonly(vals[:, 3:].copy())
     if kind == "rate":
         return ImuLog(t=readonly(t.copy()), f_s=a, omega_s=b, hygiene=hyg)
@@ -453,6 +611,9 @@ def write_imu_csv(
         fh.write(text)
 
 
+_WEEK_MAX = 1.0e5  # a GPS week number (year 3900): beyond it, a corrupted field
+
+
 _DRIVE_IMU_COLS = (
     "gps_week",
     "gps_tow_s",
@@ -471,6 +632,8 @@ def read_rtklibexplorer_imu(
     repeated: Literal["drop", "keep"] = "drop",
     dt_tolerance: float = 0.25,
     gap_factor: float = 1.5,
+    max_gap_s: float | None = None,
+    check_units: bool = True,
 ) -> ImuLog:
     """Read the rtklibexplorer GNSS_IMU drive's IMU CSV (GPS-stamped, SI units).
 
@@ -504,7 +667,13 @@ def read_rtklibexplorer_imu(
         this fraction of it (default 0.25: the 8-11 ms spacing at 10 ms nominal
         counts as regular).
     gap_factor : float
-        An interval longer than this multiple of the median is a gap.
+        An interval longer than this multiple of the median is a gap, counted
+        in ``hygiene.n_gaps``.
+    max_gap_s : float or None
+        The longest interval accepted [s], as for :func:`read_imu_csv`.
+    check_units : bool
+        The unit check of :func:`read_imu_csv` (specific force near g at the
+        start, angular rates within 30 rad/s); False skips it.
 
     Returns
     -------
@@ -515,8 +684,13 @@ def read_rtklibexplorer_imu(
     ------
     ValueError
         Naming the file and line: an unknown or missing column, a malformed line
-        inside the file, a value that is not a finite number, a time going
-        backwards.
+        inside the file, a value that is not a finite number, a week that is not
+        a week number, a time of week outside [0, 604800) s, a time going
+        backwards, a gap longer than ``max_gap_s``, values that fail the unit
+        check. Naming the file: a file that is not text, broken gzip content,
+        a header with no data rows.
+    FileNotFoundError
+        The file does not exist; the exception is also a ``ValueError``.
 
     Examples
     --------
@@ -525,7 +699,7 @@ def read_rtklibexplorer_imu(
     >>> log.hygiene.n_rows, log.hygiene.n_repeated, log.n_samples
     (54858, 1138, 53720)
     """
-    tol, gap = _check_policy(repeated, dt_tolerance, gap_factor)
+    tol, gap, limit = _check_policy(repeated, dt_tolerance, gap_factor, max_gap_s, check_units)
     name, lines = read_lines(path)
     h, cols = _header(name, lines, comments=False)
     for c in cols:
@@ -540,15 +714,27 @@ def read_rtklibexplorer_imu(
         raise line_error(name, h + 1, f"the header {what}")
     data, linenos, n_cut = _parse_csv_rows(name, lines, h + 1, len(cols), cut_ends=True)
     week = data[:, cols.index("gps_week")]
-    if np.any(week != np.round(week)) or np.any(week < 0):
-        r = int(np.argmax((week != np.round(week)) | (week < 0)))
+    wrong = (week != np.round(week)) | ~((week >= 0) & (week <= _WEEK_MAX))
+    if np.any(wrong):
+        r = int(np.argmax(wrong))
         raise line_error(name, int(linenos[r]), f"gps_week {float(week[r])!r} is not a week number")
-    t = gps_time(week, data[:, cols.index("gps_tow_s")])
+    tow = data[:, cols.index("gps_tow_s")]
+    wrong = ~((tow >= 0.0) & (tow < SECONDS_PER_WEEK))
+    if np.any(wrong):
+        r = int(np.argmax(wrong))
+        raise line_error(
+            name, int(linenos[r]),
+            f"gps_tow_s {float(tow[r])!r} is outside [0, {SECONDS_PER_WEEK:g}) s",
+        )
+    t = gps_time(week, tow)
     vals = np.column_stack([data[:, cols.index(c)] for c in _DRIVE_IMU_COLS[2:]])
     keep, hyg = _clean_imu(
         name, t, vals, linenos, n_rows=len(t) + n_cut, n_cut=n_cut, repeated=repeated,
-        dt_tolerance=tol, gap_factor=gap, allow_duplicate_times=True,
+        dt_tolerance=tol, gap_factor=gap, allow_duplicate_times=True, max_gap_s=limit,
     )
+    if check_units:
+        _check_units(name, "rate", t[keep], vals[keep, :3], vals[keep, 3:], linenos[keep],
+                     _DRIVE_IMU_COLS[2:])
     return ImuLog(
         t=readonly(t[keep]),
         f_s=readonly(vals[keep, :3]),

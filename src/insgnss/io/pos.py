@@ -21,10 +21,10 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from .._text import PathLike, is_float, line_error, read_lines, to_float, to_int
 from .._validate import as_array, readonly
 from ..earth import C_ne, ecef_to_geodetic, geodetic_to_ecef
 from ..gnss.time import GPS_EPOCH, SECONDS_PER_WEEK, gps_time, gps_week_tow
-from ._text import PathLike, is_float, line_error, read_lines
 
 __all__ = [
     "Q_FIX",
@@ -256,17 +256,17 @@ def _parse_pos_time(name: str, lineno: int, a: str, b: str) -> tuple[int, float]
     """GPS week and time of week [s] of a ``YYYY/MM/DD HH:MM:SS.sss`` or ``week tow`` stamp."""
     try:
         if "/" in a:
-            y, mo, d = (int(x) for x in a.split("/"))
+            y, mo, d = (to_int(x) for x in a.split("/"))
             hh, mm, ss = b.split(":")
-            hour, minute, second = int(hh), int(mm), float(ss)
+            hour, minute, second = to_int(hh), to_int(mm), to_float(ss)
             if not (0 <= hour < 24 and 0 <= minute < 60 and 0.0 <= second < 61.0):
                 raise ValueError("out of range")
             week, tow = gps_week_tow(y, mo, d, hour, minute, second)
         else:
-            week, tow = int(a), float(b)
+            week, tow = to_int(a), to_float(b)
             if week < 0 or not (0.0 <= tow < SECONDS_PER_WEEK):
                 raise ValueError("out of range")
-    except ValueError:
+    except (ValueError, OverflowError):
         raise line_error(
             name, lineno,
             f"time stamp {a + ' ' + b!r} is not 'YYYY/MM/DD HH:MM:SS.sss' nor 'week tow'",
@@ -295,6 +295,14 @@ def _signed_cov(sd: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 _NEU_TO_NED = np.diag([1.0, 1.0, -1.0])
+
+
+# Plausible ranges of the values of a line; beyond them a line is refused as corrupted.
+_Q_MAX = 7  # RTKLIB's SOLQ_NONE (0) .. SOLQ_DR (7)
+_NS_MAX = 255  # RTKLIB stores ns in an unsigned char
+_SD_MAX = 1.0e7  # standard deviations [m] or [m/s] (their squares stay finite)
+_H_MIN, _H_MAX = -1.0e5, 1.0e8  # heights [m]: 100 km below the ellipsoid .. far beyond GEO
+_R_MIN, _R_MAX = 6.25e6, 1.0e8  # ECEF distance from the centre [m], the same span
 
 
 def read_pos(
@@ -333,11 +341,21 @@ def read_pos(
     ValueError
         Naming the file and line: a header that is not a ``.pos`` column header,
         an unknown or missing column, a line with too few or too many fields, a
-        value that is not a number, a negative standard deviation, a time stamp
-        that does not increase, or a height option that contradicts the file.
+        value that is not a number, a negative standard deviation, a value
+        outside its plausible range (Q not in 0..7, ns not in 0..255, a standard
+        deviation beyond 1e7, latitude beyond +-90 deg, longitude beyond +-360
+        deg, a height outside [-1e5, 1e8] m, an ECEF position outside
+        [6.25e6, 1e8] m from the centre), a time stamp that does not increase,
+        or a height option that contradicts the file. Naming the file: a file
+        that is not text (a NUL byte, bytes that are not UTF-8), broken gzip
+        content, a header without epochs.
+    FileNotFoundError
+        The file does not exist; the exception is also a ``ValueError``.
 
     Notes
     -----
+    A UTF-8 byte-order mark at the start of the file is ignored.
+
     RTKLIB's order of the standard deviations is ENU-based, ``sdn sde sdu sdne
     sdeu sdun``, each off-diagonal a signed root ``sign(c) * sqrt(|c|)``. In
     NED the down axis is minus up, so the covariances with down change sign:
@@ -356,6 +374,11 @@ def read_pos(
     if height not in ("auto", "ellipsoidal", "msl"):
         raise ValueError(f"Expected `height` to be 'auto', 'ellipsoidal' or 'msl', got {height!r}")
     n_und = float(as_array(geoid_undulation_m, "geoid_undulation_m", ()))
+    if abs(n_und) > 200.0:
+        raise ValueError(
+            "Expected `geoid_undulation_m` within +-200 m (the geoid lies within about "
+            f"110 m of the ellipsoid), got {n_und!r}"
+        )
     name, lines = read_lines(path)
 
     header_keys: list[str] | None = None
@@ -395,7 +418,7 @@ def read_pos(
             )
         week_tow.append(_parse_pos_time(name, lineno, tokens[0], tokens[1]))
         try:
-            values = [float(x) for x in tokens[2:]]
+            values = [to_float(x) for x in tokens[2:]]
         except ValueError:
             bad = next(x for x in tokens[2:] if not is_float(x))
             raise line_error(name, lineno, f"field {bad!r} is not a number") from None
@@ -425,12 +448,13 @@ def read_pos(
             f"(line {linenos[k - 1]})",
         )
 
-    for key, label in (("q", "Q"), ("ns", "ns")):
+    for key, label, top in (("q", "Q", _Q_MAX), ("ns", "ns", _NS_MAX)):
         v = col[key]
-        if np.any((v != np.round(v)) | (v < 0)):
-            k = int(np.argmax((v != np.round(v)) | (v < 0)))
+        wrong = (v != np.round(v)) | (v < 0) | (v > top)
+        if np.any(wrong):
+            k = int(np.argmax(wrong))
             raise line_error(
-                name, linenos[k], f"{label} = {float(v[k])!r} is not a non-negative integer"
+                name, linenos[k], f"{label} = {float(v[k])!r} is not an integer in [0, {top}]"
             )
     for prefix in ("s", "w"):
         for key in (prefix + "0", prefix + "1", prefix + "2"):
@@ -438,6 +462,15 @@ def read_pos(
                 k = int(np.argmax(col[key] < 0))
                 bad = float(col[key][k])
                 raise line_error(name, linenos[k], f"standard deviation {bad!r} is negative")
+        for key in (prefix + suffix for suffix in ("0", "1", "2", "01", "12", "20")):
+            if key in col and np.any(np.abs(col[key]) > _SD_MAX):
+                k = int(np.argmax(np.abs(col[key]) > _SD_MAX))
+                bad = float(col[key][k])
+                raise line_error(
+                    name, linenos[k],
+                    f"standard deviation {bad!r} is beyond {_SD_MAX:g} in magnitude "
+                    "(a corrupted line?)",
+                )
 
     pos = np.column_stack([col["p0"], col["p1"], col["p2"]])
     if variant == "geodetic":
@@ -455,16 +488,27 @@ def read_pos(
                 f"{name}: `geoid_undulation_m` = {n_und!r} was given but the heights are taken "
                 "as ellipsoidal; pass height='msl' to convert MSL heights"
             )
+        for j, what, lo, hi in (
+            (0, "latitude", -90.0, 90.0),
+            (1, "longitude", -360.0, 360.0),
+            (2, "height", _H_MIN, _H_MAX),
+        ):
+            outside = ~((pos[:, j] >= lo) & (pos[:, j] <= hi))
+            if np.any(outside):
+                k = int(np.argmax(outside))
+                unit = "m" if j == 2 else "deg"
+                raise line_error(
+                    name, linenos[k],
+                    f"{what} {float(pos[k, j])!r} {unit} is outside [{lo:g}, {hi:g}] {unit}",
+                )
         lat = np.radians(pos[:, 0])
         lon = np.radians(pos[:, 1])
-        if np.any(np.abs(lat) > np.pi / 2):
-            k = int(np.argmax(np.abs(lat) > np.pi / 2))
-            raise line_error(
-                name, linenos[k], f"latitude {float(pos[k, 0])!r} deg is outside [-90, 90]"
-            )
         h = pos[:, 2] + (n_und if datum == "msl" else 0.0)
-        r_e = geodetic_to_ecef(lat, lon, h)
-        C = C_ne(lat, lon)
+        try:
+            r_e = geodetic_to_ecef(lat, lon, h)
+            C = C_ne(lat, lon)
+        except ValueError as exc:  # a check of the earth model the bounds above let through
+            raise ValueError(f"{name}: {exc}") from None
         cov_n = _NEU_TO_NED @ _signed_cov(_stack(col, "s")) @ _NEU_TO_NED
         cov_e = C @ cov_n @ np.swapaxes(C, -1, -2)
     else:
@@ -475,8 +519,20 @@ def read_pos(
             )
         datum = "none"
         r_e = pos
-        lat, lon, h = ecef_to_geodetic(r_e)
-        C = C_ne(lat, lon)
+        dist = np.linalg.norm(r_e, axis=1)
+        outside = ~((dist >= _R_MIN) & (dist <= _R_MAX))
+        if np.any(outside):
+            k = int(np.argmax(outside))
+            raise line_error(
+                name, linenos[k],
+                f"the ECEF position is {float(dist[k]):.6g} m from the Earth's centre, outside "
+                f"[{_R_MIN:g}, {_R_MAX:g}] m (not a position near the Earth; in km?)",
+            )
+        try:
+            lat, lon, h = ecef_to_geodetic(r_e)
+            C = C_ne(lat, lon)
+        except ValueError as exc:  # a check of the earth model the bounds above let through
+            raise ValueError(f"{name}: {exc}") from None
         cov_e = _signed_cov(_stack(col, "s"))
         cov_n = np.swapaxes(C, -1, -2) @ cov_e @ C
 
