@@ -7,6 +7,7 @@ silent NaN further down.
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
@@ -25,6 +26,27 @@ def warn(message: str, category: type[Warning] = NumericalWarning) -> None:
     warnings.warn(message, category, stacklevel=3)
 
 
+def num(x: object) -> str:
+    """A number as users write it (``0.5``, ``1e+300``, ``1436038458.5``), not a numpy repr."""
+    try:
+        return f"{float(x):.12g}"  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return repr(x)
+
+
+def _is_text(value: object) -> bool:
+    """Whether ``value`` is, or holds, a str or bytes (which numpy would parse silently)."""
+    if isinstance(value, (str, bytes)):
+        return True
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind in "US":
+            return True
+        return value.dtype.kind == "O" and any(_is_text(v) for v in value.flat)
+    if isinstance(value, (list, tuple)):
+        return any(_is_text(v) for v in value)
+    return False
+
+
 def as_array(
     value: ArrayLike,
     name: str,
@@ -36,7 +58,15 @@ def as_array(
 
     ``shape`` may hold ``None`` for a free dimension and may start with
     ``...`` semantics via a leading ``-1`` meaning "any leading dimensions".
+    Text (``"0.8"``, ``["1", "2"]``) is refused with a ``TypeError``, even where
+    numpy would parse it: a number that arrives as a string was read wrongly.
     """
+    if _is_text(value):
+        raise TypeError(
+            f"Expected `{name}` to be numeric, got {type(value).__name__} {value!r}"
+            if isinstance(value, (str, bytes))
+            else f"Expected `{name}` to be numeric, got a {type(value).__name__} holding text"
+        )
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -57,8 +87,12 @@ def as_array(
                 ",)" if len(shape) == 1 else ")"
             )
         if not ok:
+            if shape == ():
+                raise ValueError(f"Expected `{name}` to be a single number, got shape {arr.shape}")
             raise ValueError(f"Expected `{name}` to have shape {want}, got {arr.shape}")
-    if finite and not np.all(np.isfinite(arr)):
+    if finite and not np.isfinite(arr).all():
+        if arr.ndim == 0:
+            raise ValueError(f"Expected `{name}` to be finite, got {num(arr)}")
         bad = np.argwhere(~np.isfinite(arr))
         raise ValueError(
             f"Expected `{name}` to be finite, got {len(bad)} non-finite value(s), "
@@ -67,13 +101,20 @@ def as_array(
     return arr
 
 
+def scalar(value: ArrayLike, name: str) -> float:
+    """One finite number (a 0-d array or a Python number), as a float."""
+    if type(value) is float and math.isfinite(value):  # the hot path of the step API
+        return value
+    return float(as_array(value, name, ()))
+
+
 def positive(value: ArrayLike, name: str, *, allow_zero: bool = False) -> NDArray[np.float64]:
     """Check that every element is finite and > 0 (or >= 0)."""
     arr = as_array(value, name)
     bad = arr < 0 if allow_zero else arr <= 0
     if np.any(bad):
         word = "non-negative" if allow_zero else "positive"
-        raise ValueError(f"Expected `{name}` to be {word}, got {arr[bad].ravel()[0]!r}")
+        raise ValueError(f"Expected `{name}` to be {word}, got {num(arr[bad].ravel()[0])}")
     return arr
 
 
@@ -85,10 +126,147 @@ def increasing_times(t: ArrayLike, name: str = "t") -> NDArray[np.float64]:
         if np.any(d <= 0):
             k = int(np.argmax(d <= 0))
             raise ValueError(
-                f"Expected `{name}` to increase strictly, got {name}[{k + 1}] = {arr[k + 1]!r} "
-                f"after {name}[{k}] = {arr[k]!r}"
+                f"Expected `{name}` to increase strictly, got {name}[{k + 1}] = "
+                f"{num(arr[k + 1])} after {name}[{k}] = {num(arr[k])}"
             )
     return arr
+
+
+def whole_number(value: ArrayLike, name: str, lo: int, hi: int | None = None) -> int:
+    """One whole number in [lo, hi] (an int, or a float with no fraction)."""
+    if type(value) is int and value >= lo and (hi is None or value <= hi):  # the readers' path
+        return value
+    if isinstance(value, (bool, str, bytes)) or np.ndim(value) != 0:
+        raise TypeError(f"Expected `{name}` to be one whole number, got {value!r}")
+    x = scalar(value, name)
+    if x != round(x) or x < lo or (hi is not None and x > hi):
+        rng = f"in {lo}..{hi}" if hi is not None else f">= {lo}"
+        raise ValueError(f"Expected `{name}` to be a whole number {rng}, got {num(x)}")
+    return int(x)
+
+
+#: Positions closer than this to the Earth's centre [m] are refused (``ecef_position``):
+#: 357 km below the polar surface, 378 km below the equator; a position in km (6378)
+#: or the origin (a zero default, a local origin) is far below it.
+R_MIN_M = 6.0e6
+TWO_PI = 2.0 * np.pi
+#: Largest plausible speed relative to the Earth [m/s]: above a low orbit's 7.9 km/s.
+V_MAX_MPS = 1.0e4
+#: Longest plausible lever arm on a vehicle [m] (IMU to antenna, body origin to sensor).
+LEVER_ARM_MAX_M = 100.0
+
+
+def ecef_position(
+    value: ArrayLike, name: str = "r_e", shape: tuple[int | None, ...] = (-1, 3)
+) -> NDArray[np.float64]:
+    """An ECEF position [m] (or a stack): finite, and at least ``R_MIN_M`` from the centre."""
+    r = as_array(value, name, shape)
+    rr = np.einsum("...i,...i->...", r, r) if r.ndim > 1 else float(r @ r)
+    if np.any(rr < R_MIN_M * R_MIN_M):
+        bad = float(np.sqrt(np.min(rr)))
+        hint = (
+            "positions in km?" if 5.0e3 <= bad < 5.0e4
+            else "at the Earth's centre: a zero default or a local origin?" if bad < 1.0
+            else "inside the Earth: geodetic coordinates or a local offset passed?"
+        )
+        raise ValueError(
+            f"Expected `{name}` to be an ECEF position in metres, at least {R_MIN_M:.4g} m "
+            f"from the Earth's centre, got |{name}| = {bad:.4g} m ({hint})"
+        )
+    return r
+
+
+def angle(value: ArrayLike, name: str, *, limit: float = TWO_PI) -> NDArray[np.float64]:
+    """Angles [rad] within +-``limit`` (default 2 pi): beyond it they were degrees."""
+    a = as_array(value, name)
+    big = np.abs(a) > limit + 1e-9
+    if np.any(big):
+        lim = "2 pi" if limit == TWO_PI else f"{limit:.4g}"
+        raise ValueError(
+            f"Expected `{name}` in radians, |{name}| <= {lim} rad, got {num(a[big].ravel()[0])} "
+            "(degrees passed where radians are expected?)"
+        )
+    return a
+
+
+def norm_at_most(
+    value: NDArray[np.float64], name: str, limit: float, unit: str, hint: str
+) -> NDArray[np.float64]:
+    """Check ``|value| <= limit`` (a (3,) vector, or the last axis of a stack)."""
+    n = np.sqrt(np.einsum("...i,...i->...", value, value))
+    if np.any(n > limit):
+        raise ValueError(
+            f"Expected |`{name}`| <= {limit:.4g} {unit}, got {float(np.max(n)):.4g} {unit} ({hint})"
+        )
+    return value
+
+
+def at_most(value: ArrayLike, name: str, limit: float, unit: str, hint: str) -> NDArray[np.float64]:
+    """Check that every element is finite and at most ``limit`` in magnitude."""
+    a = as_array(value, name)
+    if np.any(np.abs(a) > limit):
+        raise ValueError(
+            f"Expected |`{name}`| <= {limit:.4g} {unit}, got {num(a.flat[np.argmax(np.abs(a))])} "
+            f"{unit} ({hint})"
+        )
+    return a
+
+
+def lever_arm(value: ArrayLike, name: str) -> NDArray[np.float64]:
+    """A lever arm (3,) [m], finite, at most ``LEVER_ARM_MAX_M`` long."""
+    arm = as_array(value, name, (3,))
+    return norm_at_most(arm, name, LEVER_ARM_MAX_M, "m", "a lever arm on a vehicle: "
+                        "millimetres or centimetres passed as metres?")
+
+
+def rotation_matrix(
+    value: ArrayLike, name: str, shape: tuple[int | None, ...] = (3, 3), *, tol: float = 1e-6
+) -> NDArray[np.float64]:
+    """A rotation matrix (or a stack): ``|C C^T - I| <= tol`` and ``det C = +1``."""
+    C = as_array(value, name, shape)
+    err = np.abs(C @ np.swapaxes(C, -1, -2) - np.eye(3)).max() if C.size else 0.0
+    if err > tol:
+        raise ValueError(
+            f"Expected `{name}` to be a rotation matrix, got |C C^T - I| = {float(err):.3g} "
+            f"(tolerance {tol:.3g}; attitude.orthonormalize gives the nearest rotation)"
+        )
+    det = np.linalg.det(C) if C.size else np.ones(0)
+    if np.any(det < 0):
+        raise ValueError(
+            f"Expected `{name}` to be a rotation matrix (det +1), got a reflection "
+            f"(det = {float(np.min(det)):.4g}): one axis flipped, a left-handed frame?"
+        )
+    return C
+
+
+def time_windows(value: object, name: str = "outages") -> list[tuple[float, float]]:
+    """A sequence of time windows ``(t0, t1)`` [s], each finite with ``t1 > t0``.
+
+    One bare window (``(20.0, 40.0)`` instead of ``[(20.0, 40.0)]``) is refused with
+    a message that says so, rather than read as two malformed windows.
+    """
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
+        raise TypeError(
+            f"Expected `{name}` to be a list of (t0, t1) windows [s], got "
+            f"{type(value).__name__} {value!r}"
+        )
+    items = list(value)  # type: ignore[call-overload]
+    if len(items) == 2 and all(np.ndim(w) == 0 and not isinstance(w, (str, bytes))
+                               for w in items):
+        raise TypeError(
+            f"Expected `{name}` to be a list of (t0, t1) windows [s], got one window "
+            f"({num(items[0])}, {num(items[1])}): pass [({num(items[0])}, {num(items[1])})]"
+        )
+    out = []
+    for j, window in enumerate(items):
+        w = as_array(window, f"{name}[{j}]", (2,))
+        if not w[1] > w[0]:
+            raise ValueError(
+                f"Expected `{name}[{j}]` = (t0, t1) with t1 > t0, got ({num(w[0])}, "
+                f"{num(w[1])}) (reversed?)"
+            )
+        out.append((float(w[0]), float(w[1])))
+    return out
 
 
 def readonly(a: NDArray) -> NDArray:

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
-from ._validate import as_array
+from ._validate import as_array, rotation_matrix
 
 
 def skew(v: ArrayLike) -> NDArray[np.float64]:
@@ -173,14 +173,20 @@ def rodrigues(phi: NDArray) -> NDArray[np.float64]:
 
 
 def dcm_to_rotvec(C: ArrayLike) -> NDArray[np.float64]:
-    """Rotation vector of a rotation matrix, shape (..., 3)."""
-    C = as_array(C, "C", (-1, 3, 3))
+    """Rotation vector of a rotation matrix, shape (..., 3).
+
+    ``C`` must be a rotation (``|C C^T - I| <= 1e-6``, det +1), else ``ValueError``.
+    """
+    C = rotation_matrix(C, "C", (-1, 3, 3))
     return Rotation.from_matrix(C.reshape(-1, 3, 3)).as_rotvec().reshape(C.shape[:-2] + (3,))
 
 
 def dcm_to_quat(C: ArrayLike) -> NDArray[np.float64]:
-    """Quaternion ``[x, y, z, w]`` of a rotation matrix, shape (..., 4)."""
-    C = as_array(C, "C", (-1, 3, 3))
+    """Quaternion ``[x, y, z, w]`` of a rotation matrix, shape (..., 4).
+
+    ``C`` must be a rotation (``|C C^T - I| <= 1e-6``, det +1), else ``ValueError``.
+    """
+    C = rotation_matrix(C, "C", (-1, 3, 3))
     return Rotation.from_matrix(C.reshape(-1, 3, 3)).as_quat().reshape(C.shape[:-2] + (4,))
 
 
@@ -233,8 +239,14 @@ def dcm_to_euler(C_nb: ArrayLike) -> tuple[NDArray[np.float64], ...]:
 
     Computed from the matrix elements directly (Groves eq. 2.23), which is
     exact away from pitch = +-90 deg and does not warn there.
+
+    Raises
+    ------
+    ValueError
+        ``C_nb`` not a rotation: ``|C C^T - I| > 1e-6`` (use :func:`orthonormalize`
+        on a matrix read with few digits) or a reflection (det -1).
     """
-    C = as_array(C_nb, "C_nb", (-1, 3, 3))
+    C = rotation_matrix(C_nb, "C_nb", (-1, 3, 3))
     roll = np.arctan2(C[..., 2, 1], C[..., 2, 2])
     pitch = -np.arcsin(np.clip(C[..., 2, 0], -1.0, 1.0))
     yaw = np.arctan2(C[..., 1, 0], C[..., 0, 0])

@@ -20,7 +20,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validate import as_array
+from ._validate import R_MIN_M, angle, as_array, ecef_position, num
 from .attitude import skew
 
 # WGS84 defining constants (NIMA TR8350.2, 3rd ed., table 3.1)
@@ -77,7 +77,7 @@ def _check_lat(lat: NDArray[np.float64]) -> None:
     if np.any(np.abs(lat) > np.pi / 2 + 1e-12):
         bad = lat[np.abs(lat) > np.pi / 2 + 1e-12].ravel()[0]
         hint = " (degrees passed where radians are expected?)" if abs(bad) <= 90 else ""
-        raise ValueError(f"Expected `lat` in [-pi/2, pi/2] rad, got {bad!r}{hint}")
+        raise ValueError(f"Expected `lat` in [-pi/2, pi/2] rad, got {num(bad)}{hint}")
 
 
 def geodetic_to_ecef(lat: ArrayLike, lon: ArrayLike, h: ArrayLike) -> NDArray[np.float64]:
@@ -86,14 +86,25 @@ def geodetic_to_ecef(lat: ArrayLike, lon: ArrayLike, h: ArrayLike) -> NDArray[np
     Parameters
     ----------
     lat, lon : array_like
-        Geodetic latitude and longitude [rad], broadcastable.
+        Geodetic latitude in [-pi/2, pi/2] and longitude in [-2 pi, 2 pi] [rad],
+        broadcastable.
     h : array_like
-        Height above the WGS84 ellipsoid [m].
+        Height above the WGS84 ellipsoid [m]; the point must stay at least
+        6000 km from the Earth's centre (``h`` above about -357 km at the poles,
+        -378 km at the equator), as :func:`ecef_to_geodetic` requires.
 
     Returns
     -------
     r_e : ndarray, shape (..., 3)
         ECEF position [m].
+
+    Raises
+    ------
+    ValueError
+        Non-finite input, a latitude or longitude beyond its range (degrees
+        passed?), a height below the limit above (a depth with the wrong sign?).
+    TypeError
+        Text instead of numbers.
 
     Examples
     --------
@@ -101,7 +112,7 @@ def geodetic_to_ecef(lat: ArrayLike, lon: ArrayLike, h: ArrayLike) -> NDArray[np
     array([6378137.,       0.,       0.])
     """
     lat = as_array(lat, "lat")
-    lon = as_array(lon, "lon")
+    lon = angle(lon, "lon")
     h = as_array(h, "h")
     _check_lat(lat)
     sl, cl = np.sin(lat), np.cos(lat)
@@ -109,7 +120,17 @@ def geodetic_to_ecef(lat: ArrayLike, lon: ArrayLike, h: ArrayLike) -> NDArray[np
     x = (n + h) * cl * np.cos(lon)
     y = (n + h) * cl * np.sin(lon)
     z = (n * (1.0 - E2) + h) * sl
-    return np.stack(np.broadcast_arrays(x, y, z), axis=-1)
+    r = np.stack(np.broadcast_arrays(x, y, z), axis=-1)
+    rr = np.einsum("...i,...i->...", r, r)
+    if np.any(rr < R_MIN_M * R_MIN_M):
+        k = np.unravel_index(np.argmin(rr), rr.shape)
+        bad = float(np.broadcast_to(h, rr.shape)[k])
+        raise ValueError(
+            f"Expected `h` to keep the point at least {R_MIN_M:.4g} m from the Earth's "
+            f"centre, got h = {bad:.4g} m, {float(np.sqrt(rr[k])):.4g} m from it "
+            "(a depth with the wrong sign, or km passed as m?)"
+        )
+    return r
 
 
 def ecef_to_geodetic(r_e: ArrayLike) -> Geodetic:
@@ -122,14 +143,20 @@ def ecef_to_geodetic(r_e: ArrayLike) -> Geodetic:
     Parameters
     ----------
     r_e : array_like, shape (..., 3)
-        ECEF position [m].
+        ECEF position [m], at least 6000 km from the Earth's centre.
 
     Returns
     -------
     Geodetic
         ``lat``, ``lon`` [rad], ``h`` [m], each of shape (...).
+
+    Raises
+    ------
+    ValueError
+        Non-finite input, or a position closer than 6000 km to the centre (the
+        centre itself, positions in km).
     """
-    r = as_array(r_e, "r_e", (-1, 3))
+    r = ecef_position(r_e, "r_e")
     x, y, z = r[..., 0], r[..., 1], r[..., 2]
     p = np.hypot(x, y)
     lon = np.arctan2(y, x)
@@ -151,7 +178,7 @@ def C_ne(lat: ArrayLike, lon: ArrayLike) -> NDArray[np.float64]:
     ndarray, shape (..., 3, 3)
     """
     lat = as_array(lat, "lat")
-    lon = as_array(lon, "lon")
+    lon = angle(lon, "lon")
     _check_lat(lat)
     lat, lon = np.broadcast_arrays(lat, lon)
     sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
@@ -263,13 +290,14 @@ def gravitation_e(r_e: ArrayLike) -> NDArray[np.float64]:
     Parameters
     ----------
     r_e : array_like, shape (..., 3)
-        ECEF position [m].
+        ECEF position [m], at least 6000 km from the Earth's centre (the series
+        holds outside the masses; the centre is a singularity).
 
     Returns
     -------
     ndarray, shape (..., 3)
     """
-    return _gravitation(as_array(r_e, "r_e", (-1, 3)))
+    return _gravitation(ecef_position(r_e, "r_e"))
 
 
 def centrifugal_e(r_e: ArrayLike) -> NDArray[np.float64]:
@@ -284,13 +312,16 @@ def centrifugal_e(r_e: ArrayLike) -> NDArray[np.float64]:
 def gravity_e(r_e: ArrayLike) -> NDArray[np.float64]:
     """Normal gravity (gravitation plus centrifugal) in e [m/s^2].
 
+    ``r_e`` [m], shape (..., 3), at least 6000 km from the Earth's centre
+    (``ValueError`` otherwise, e.g. for positions in km).
+
     Examples
     --------
     >>> g = gravity_e(geodetic_to_ecef(0.0, 0.0, 0.0))
     >>> round(float(np.linalg.norm(g)), 7)
     9.7803253
     """
-    r = as_array(r_e, "r_e", (-1, 3))
+    r = ecef_position(r_e, "r_e")
     return _gravitation(r) + centrifugal_e(r)
 
 
@@ -300,13 +331,14 @@ def gravitation_gradient_e(r_e: ArrayLike) -> NDArray[np.float64]:
     Complex-step derivative of :func:`gravitation_e` (step 1e-20 m relative, so
     no cancellation: exact to float precision). This is the ``Gamma^e`` of
     eq. (6.1); the gradient of *gravity* is ``Gamma_e - Omega Omega``.
+    ``r_e`` [m], shape (..., 3), at least 6000 km from the Earth's centre.
 
     Returns
     -------
     ndarray, shape (..., 3, 3)
         ``out[..., i, j] = d g_i / d r_j`` (symmetric).
     """
-    r = as_array(r_e, "r_e", (-1, 3))
+    r = ecef_position(r_e, "r_e")
     h = 1e-20 * A
     # the three complex-step directions in one evaluation: (3, ..., 3)
     rc = np.broadcast_to(r, (3,) + r.shape).astype(np.complex128)

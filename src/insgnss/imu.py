@@ -27,8 +27,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from ._validate import positive
+from ._validate import num, scalar
 
 G0 = 9.80665  #: standard gravity [m/s^2], for micro-g conversions
 DEG = np.pi / 180.0
@@ -37,6 +38,29 @@ DEG_PER_RT_HR = DEG / 60.0  #: 1 deg/sqrt(h) in rad/sqrt(s)
 M_PER_S_PER_RT_HR = 1.0 / 60.0  #: 1 m/s/sqrt(h) in m/s/sqrt(s)
 UG = G0 * 1e-6  #: 1 micro-g in m/s^2
 MGAL = 1e-5  #: 1 mGal in m/s^2
+
+
+_TAUS = ("gyro_bias_tau", "accel_bias_tau")
+_FIELDS = (
+    "gyro_arw", "accel_vrw", "gyro_bias_sigma", "gyro_bias_tau", "accel_bias_sigma",
+    "accel_bias_tau", "gyro_bias_turn_on", "accel_bias_turn_on", "gyro_scale", "accel_scale",
+    "misalignment",
+)
+
+
+def _number(value: ArrayLike, name: str, *, positive: bool = False) -> float:
+    """One finite number, >= 0 (> 0 with ``positive``), named ``name`` in the error."""
+    if isinstance(value, (bool, str, bytes)):
+        raise TypeError(f"Expected `{name}` to be one number, got {type(value).__name__} {value!r}")
+    shape = np.shape(value)
+    if shape != ():
+        raise TypeError(f"Expected `{name}` to be one number, got an array of shape {shape}")
+    x = scalar(value, name)
+    if positive and not x > 0.0:
+        raise ValueError(f"Expected `{name}` to be positive, got {num(x)}")
+    if x < 0.0:
+        raise ValueError(f"Expected `{name}` to be non-negative, got {num(x)}")
+    return x
 
 
 @dataclass(frozen=True)
@@ -79,18 +103,11 @@ class ImuSpec:
     name: str = "custom"
 
     def __post_init__(self) -> None:
-        for field in ("gyro_arw", "accel_vrw", "gyro_bias_sigma", "accel_bias_sigma"):
-            positive(getattr(self, field), field, allow_zero=True)
-        for field in ("gyro_bias_tau", "accel_bias_tau"):
-            positive(getattr(self, field), field)
-        for field in (
-            "gyro_bias_turn_on",
-            "accel_bias_turn_on",
-            "gyro_scale",
-            "accel_scale",
-            "misalignment",
-        ):
-            positive(getattr(self, field), field, allow_zero=True)
+        for field in _FIELDS:
+            value = _number(getattr(self, field), field, positive=field in _TAUS)
+            object.__setattr__(self, field, value)
+        if not isinstance(self.name, str):
+            raise TypeError(f"Expected `name` to be a str, got {type(self.name).__name__}")
 
     @classmethod
     def from_datasheet(
@@ -111,6 +128,28 @@ class ImuSpec:
     ) -> ImuSpec:
         """Build a spec from datasheet units.
 
+        Every argument is one number (a float or an int; text and arrays are a
+        ``TypeError``), finite, non-negative, the correlation times positive; an
+        error names the datasheet argument as passed.
+
+        Parameters
+        ----------
+        arw_deg_per_rt_hr : float
+            Gyro angle random walk [deg/sqrt(h)].
+        vrw_m_per_s_per_rt_hr : float
+            Accelerometer velocity random walk [m/s/sqrt(h)].
+        gyro_bias_deg_per_hr, gyro_bias_corr_time_s : float
+            Gauss-Markov gyro bias (in-run): sigma [deg/h], correlation time [s].
+        accel_bias_ug, accel_bias_corr_time_s : float
+            Gauss-Markov accelerometer bias: sigma [micro-g], correlation time [s].
+        gyro_bias_turn_on_deg_per_hr, accel_bias_turn_on_ug : float
+            Sigma of the turn-on (random constant) biases [deg/h], [micro-g].
+        gyro_scale_ppm, accel_scale_ppm : float
+            Sigma of the scale-factor errors [ppm].
+        misalignment_mrad : float
+            Sigma of the axis misalignments [mrad].
+        name : str
+
         Examples
         --------
         >>> spec = ImuSpec.from_datasheet(arw_deg_per_rt_hr=0.1, vrw_m_per_s_per_rt_hr=0.03,
@@ -119,6 +158,28 @@ class ImuSpec:
         >>> round(spec.gyro_bias_sigma * 3600 * 180 / np.pi, 12)
         1.0
         """
+        (
+            arw_deg_per_rt_hr, vrw_m_per_s_per_rt_hr, gyro_bias_deg_per_hr, accel_bias_ug,
+            gyro_bias_turn_on_deg_per_hr, accel_bias_turn_on_ug, gyro_scale_ppm,
+            accel_scale_ppm, misalignment_mrad,
+        ) = (
+            _number(v, k)
+            for k, v in (
+                ("arw_deg_per_rt_hr", arw_deg_per_rt_hr),
+                ("vrw_m_per_s_per_rt_hr", vrw_m_per_s_per_rt_hr),
+                ("gyro_bias_deg_per_hr", gyro_bias_deg_per_hr),
+                ("accel_bias_ug", accel_bias_ug),
+                ("gyro_bias_turn_on_deg_per_hr", gyro_bias_turn_on_deg_per_hr),
+                ("accel_bias_turn_on_ug", accel_bias_turn_on_ug),
+                ("gyro_scale_ppm", gyro_scale_ppm),
+                ("accel_scale_ppm", accel_scale_ppm),
+                ("misalignment_mrad", misalignment_mrad),
+            )
+        )
+        gyro_bias_corr_time_s = _number(gyro_bias_corr_time_s, "gyro_bias_corr_time_s",
+                                        positive=True)
+        accel_bias_corr_time_s = _number(accel_bias_corr_time_s, "accel_bias_corr_time_s",
+                                         positive=True)
         return cls(
             gyro_arw=arw_deg_per_rt_hr * DEG_PER_RT_HR,
             accel_vrw=vrw_m_per_s_per_rt_hr * M_PER_S_PER_RT_HR,

@@ -32,7 +32,18 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import earth
-from ._validate import as_array, positive
+from ._validate import (
+    V_MAX_MPS,
+    angle,
+    as_array,
+    ecef_position,
+    lever_arm,
+    norm_at_most,
+    num,
+    positive,
+    rotation_matrix,
+    scalar,
+)
 from .attitude import cross, rodrigues, rotvec_to_dcm, skew
 from .errors import StateLayout
 from .strapdown import NavSeries, NavState
@@ -59,6 +70,14 @@ _I3 = np.eye(3)
 #: filter's time, an event at an IMU sample. One microsecond: four times the float
 #: resolution of GPS seconds (2.4e-7 s at 1.4e9 s), far below any IMU interval.
 TIME_TOLERANCE_S = 1e-6
+
+#: Largest accepted standard deviations, per quantity: a measurement vaguer than this
+#: carries no information (leave it out), and its variance ruins the covariance
+#: arithmetic long before it overflows (a sigma of 1e200 squares to inf).
+SIGMA_MAX_M = 1.0e6  #: position [m]: about the Earth's radius
+SIGMA_MAX_MPS = V_MAX_MPS  #: velocity [m/s]: the largest plausible speed, 1e4 m/s
+SIGMA_MAX_RADPS = 1.0  #: angular rate [rad/s]: 57 deg/s; above it, deg/s were passed
+SIGMA_MAX_RAD = 1.0  #: angle [rad]: 57 deg; above it, degrees were passed
 
 
 class Linearised(NamedTuple):
@@ -141,12 +160,34 @@ def correct_state(
     return NavSeries(nav.t, r_e, v_e, C_pe)
 
 
-def _cov(value: ArrayLike, name: str, m: int) -> NDArray[np.float64]:
-    """A covariance (m, m) from a matrix, or from standard deviations (m,) or a scalar."""
+def _sigma(value: ArrayLike, name: str, limit: float, unit: str, hint: str) -> float:
+    """One standard deviation: a finite number in (0, limit]."""
+    x = scalar(value, name)
+    if not x > 0.0:
+        raise ValueError(f"Expected `{name}` to be positive, got {num(x)}")
+    if x > limit:
+        raise ValueError(f"Expected `{name}` <= {limit:.4g} {unit}, got {num(x)} {unit} ({hint})")
+    return x
+
+
+_VAGUE = "a variance passed as a sigma, or a unit error? A measurement this vague carries no " \
+    "information: leave it out"
+
+
+def _cov(value: ArrayLike, name: str, m: int, limit: float, unit: str) -> NDArray[np.float64]:
+    """A covariance (m, m) from a matrix, or from standard deviations (m,) or a scalar.
+
+    Standard deviations (the square roots of the diagonal) must not exceed ``limit``.
+    """
     c = as_array(value, name)
     if c.ndim == 0 or c.shape == (m,):
         s = np.broadcast_to(c, (m,))
         positive(s, name)
+        if np.any(s > limit):
+            raise ValueError(
+                f"Expected the standard deviations `{name}` <= {limit:.4g} {unit}, got "
+                f"{num(s.max())} {unit} ({_VAGUE})"
+            )
         return np.diag(s * s)
     if c.shape != (m, m):
         raise ValueError(f"Expected `{name}` of shape (), ({m},) or ({m}, {m}), got {c.shape}")
@@ -156,8 +197,16 @@ def _cov(value: ArrayLike, name: str, m: int) -> NDArray[np.float64]:
     try:
         np.linalg.cholesky(c)
     except np.linalg.LinAlgError:
-        raise ValueError(f"Expected `{name}` to be positive definite, got eigenvalues "
-                         f"{np.linalg.eigvalsh(c)}") from None
+        eig = ", ".join(f"{v:.4g}" for v in np.linalg.eigvalsh(c))
+        raise ValueError(
+            f"Expected `{name}` to be positive definite, got eigenvalues {eig}"
+        ) from None
+    sd = float(np.sqrt(np.max(np.diag(c))))
+    if sd > limit:
+        raise ValueError(
+            f"Expected `{name}` to have standard deviations <= {limit:.4g} {unit}, got "
+            f"{sd:.4g} {unit} ({_VAGUE})"
+        )
     return c
 
 
@@ -187,7 +236,7 @@ class Measurement:
     t: float
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "t", float(as_array(self.t, "t", ())))
+        object.__setattr__(self, "t", scalar(self.t, "t"))
 
     @property
     def dim(self) -> int:
@@ -245,9 +294,16 @@ class GnssPosition(Measurement):
         Antenna position, ECEF [m].
     cov_e : array_like, shape (3, 3), (3,) or ()
         Covariance [m^2] in e (e.g. from a receiver's sigmas and correlations),
-        or standard deviations [m] per e-axis.
+        or standard deviations [m] per e-axis; positive, at most 1e6 m.
     lever_arm_p : array_like, shape (3,)
-        From the IMU to the antenna, body axes [m].
+        From the IMU to the antenna, body axes [m], at most 100 m long.
+
+    Raises
+    ------
+    ValueError
+        ``r_e`` closer than 6000 km to the Earth's centre (km, the centre), a
+        covariance not symmetric positive definite or beyond its bound, a lever
+        arm beyond 100 m (mm or cm?), non-finite values.
     """
 
     kind: ClassVar[str] = "gnss_pos"
@@ -257,11 +313,9 @@ class GnssPosition(Measurement):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        object.__setattr__(self, "r_e", as_array(self.r_e, "r_e", (3,)))
-        if np.linalg.norm(self.r_e) < 6.0e6:
-            raise ValueError(f"Expected `r_e` in ECEF metres (|r| > 6000 km), got {self.r_e}")
-        object.__setattr__(self, "cov_e", _cov(self.cov_e, "cov_e", 3))
-        object.__setattr__(self, "lever_arm_p", as_array(self.lever_arm_p, "lever_arm_p", (3,)))
+        object.__setattr__(self, "r_e", ecef_position(self.r_e, "r_e", (3,)))
+        object.__setattr__(self, "cov_e", _cov(self.cov_e, "cov_e", 3, SIGMA_MAX_M, "m"))
+        object.__setattr__(self, "lever_arm_p", lever_arm(self.lever_arm_p, "lever_arm_p"))
 
     def observed(self) -> NDArray[np.float64]:
         return self.r_e
@@ -298,11 +352,12 @@ class GnssVelocity(Measurement):
     ----------
     t : float
     v_e : array_like, shape (3,)
-        Antenna velocity, ECEF axes [m/s].
+        Antenna velocity, ECEF axes [m/s], ``|v_e| <= 1e4`` m/s.
     cov_e : array_like
-        Covariance [m^2/s^2] or standard deviations [m/s] in e.
+        Covariance [m^2/s^2] or standard deviations [m/s] in e; positive, at
+        most 1e4 m/s.
     lever_arm_p : array_like, shape (3,)
-        From the IMU to the antenna, body axes [m].
+        From the IMU to the antenna, body axes [m], at most 100 m long.
     """
 
     kind: ClassVar[str] = "gnss_vel"
@@ -312,9 +367,12 @@ class GnssVelocity(Measurement):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        object.__setattr__(self, "v_e", as_array(self.v_e, "v_e", (3,)))
-        object.__setattr__(self, "cov_e", _cov(self.cov_e, "cov_e", 3))
-        object.__setattr__(self, "lever_arm_p", as_array(self.lever_arm_p, "lever_arm_p", (3,)))
+        v = as_array(self.v_e, "v_e", (3,))
+        norm_at_most(v, "v_e", V_MAX_MPS, "m/s", "a velocity relative to the Earth: km/h or "
+                     "mm/s passed?")
+        object.__setattr__(self, "v_e", v)
+        object.__setattr__(self, "cov_e", _cov(self.cov_e, "cov_e", 3, SIGMA_MAX_MPS, "m/s"))
+        object.__setattr__(self, "lever_arm_p", lever_arm(self.lever_arm_p, "lever_arm_p"))
 
     def observed(self) -> NDArray[np.float64]:
         return self.v_e
@@ -349,7 +407,8 @@ class GnssVelocity(Measurement):
 
 @dataclass(frozen=True)
 class ZeroVelocity(Measurement):
-    """Zero velocity (ZUPT): ``h = v_e``, ``y = 0``; ``sigma_mps`` per e-axis.
+    """Zero velocity (ZUPT): ``h = v_e``, ``y = 0``; ``sigma_mps`` per e-axis
+    (one number in (0, 1e4] m/s).
 
     Says the vehicle is at rest (:attr:`Measurement.rest_tolerance_mps2` 0.5 m/s^2).
     """
@@ -360,7 +419,9 @@ class ZeroVelocity(Measurement):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        object.__setattr__(self, "sigma_mps", float(positive(self.sigma_mps, "sigma_mps")))
+        object.__setattr__(
+            self, "sigma_mps", _sigma(self.sigma_mps, "sigma_mps", SIGMA_MAX_MPS, "m/s", _VAGUE)
+        )
 
     def observed(self) -> NDArray[np.float64]:
         return np.zeros(3)
@@ -384,7 +445,8 @@ class ZeroAngularRate(Measurement):
     ``h = omega_ip_p - C_pe^T omega_ie^e`` (the body rate relative to e),
     ``y = 0``; ``dh = dw_p + C_pe^T [omega_ie^e x] psi_e``. ``sigma_radps``
     should cover the gyro noise averaged over the window the rate is taken over
-    and any vibration.
+    and any vibration; one number in (0, 1] rad/s (above 1 rad/s = 57 deg/s it
+    was given in deg/s: ``ValueError``).
     """
 
     kind: ClassVar[str] = "zaru"
@@ -392,7 +454,10 @@ class ZeroAngularRate(Measurement):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        object.__setattr__(self, "sigma_radps", float(positive(self.sigma_radps, "sigma_radps")))
+        object.__setattr__(self, "sigma_radps", _sigma(
+            self.sigma_radps, "sigma_radps", SIGMA_MAX_RADPS, "rad/s",
+            "deg/s passed where rad/s are expected?",
+        ))
 
     def observed(self) -> NDArray[np.float64]:
         return np.zeros(3)
@@ -426,9 +491,11 @@ class Heading(Measurement):
     ----------
     t : float
     yaw_rad : float
-        Observed yaw (true north; apply the magnetic declination first).
+        Observed yaw [rad] (true north; apply the magnetic declination first),
+        within +-2 pi.
     sigma_rad : float
-        Its standard deviation [rad].
+        Its standard deviation [rad], in (0, 1] (above 1 rad = 57 deg it was
+        given in degrees: ``ValueError``).
     """
 
     kind: ClassVar[str] = "heading"
@@ -437,13 +504,12 @@ class Heading(Measurement):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        object.__setattr__(self, "yaw_rad", float(as_array(self.yaw_rad, "yaw_rad", ())))
-        if abs(self.yaw_rad) > 2.0 * np.pi + 1e-9:
-            raise ValueError(
-                f"Expected `yaw_rad` in radians, got {self.yaw_rad!r} "
-                "(degrees passed where radians are expected?)"
-            )
-        object.__setattr__(self, "sigma_rad", float(positive(self.sigma_rad, "sigma_rad")))
+        object.__setattr__(self, "yaw_rad", float(angle(scalar(self.yaw_rad, "yaw_rad"),
+                                                          "yaw_rad")))
+        object.__setattr__(self, "sigma_rad", _sigma(
+            self.sigma_rad, "sigma_rad", SIGMA_MAX_RAD, "rad",
+            "degrees passed where radians are expected?",
+        ))
 
     def observed(self) -> NDArray[np.float64]:
         return np.array([self.yaw_rad])
@@ -495,12 +561,12 @@ class NonHolonomic(Measurement):
     ----------
     t : float
     sigma_mps : float or (2,)
-        Standard deviation of the lateral and vertical velocity [m/s].
+        Standard deviation of the lateral and vertical velocity [m/s], in (0, 1e4].
     C_vp : array_like, shape (3, 3)
         Rotation from the IMU body frame to the vehicle frame.
     lever_arm_p : array_like, shape (3,)
         From the IMU to the constrained point, body axes [m] (default zero: the
-        constraint at the IMU).
+        constraint at the IMU), at most 100 m long.
     """
 
     kind: ClassVar[str] = "nhc"
@@ -518,12 +584,14 @@ class NonHolonomic(Measurement):
             )
         s = np.broadcast_to(s, (2,)).copy()
         positive(s, "sigma_mps")
+        if np.any(s > SIGMA_MAX_MPS):
+            raise ValueError(
+                f"Expected `sigma_mps` <= {SIGMA_MAX_MPS:.4g} m/s, got {num(s.max())} m/s "
+                f"({_VAGUE})"
+            )
         object.__setattr__(self, "sigma_mps", s)
-        C = as_array(self.C_vp, "C_vp", (3, 3))
-        if np.abs(C @ C.T - _I3).max() > 1e-6 or np.linalg.det(C) < 0:
-            raise ValueError("Expected `C_vp` to be a rotation matrix")
-        object.__setattr__(self, "C_vp", C)
-        object.__setattr__(self, "lever_arm_p", as_array(self.lever_arm_p, "lever_arm_p", (3,)))
+        object.__setattr__(self, "C_vp", rotation_matrix(self.C_vp, "C_vp"))
+        object.__setattr__(self, "lever_arm_p", lever_arm(self.lever_arm_p, "lever_arm_p"))
 
     def observed(self) -> NDArray[np.float64]:
         return np.zeros(2)

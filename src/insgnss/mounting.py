@@ -12,13 +12,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validate import as_array, readonly
+from ._validate import angle, as_array, at_most, lever_arm, readonly, rotation_matrix, scalar
 from .attitude import euler_to_dcm
 
 __all__ = [
     "BodyImuLog",
     "Mounting",
+    "MAX_TIME_OFFSET_S",
 ]
+
+#: Largest accepted IMU time offset [s]: logging delays are milliseconds to seconds.
+MAX_TIME_OFFSET_S = 60.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,7 +63,14 @@ class Mounting:
         axes FRD [m].
     imu_time_offset_s : float
         Added to the IMU log's time stamps to get the time of the sample on
-        the GNSS time base [s] (negative for a logging delay).
+        the GNSS time base [s] (negative for a logging delay), within +-60 s.
+
+    Raises
+    ------
+    ValueError
+        ``C_bs`` not a rotation (``|C C^T - I| > 1e-9``) or a reflection; a lever arm
+        longer than 100 m (mm or cm?); a time offset beyond 60 s (milliseconds?
+        A difference of time bases, such as a time zone, belongs in the reader).
 
     Examples
     --------
@@ -74,18 +85,15 @@ class Mounting:
     imu_time_offset_s: float = 0.0
 
     def __post_init__(self) -> None:
-        C = as_array(self.C_bs, "C_bs", (3, 3)).copy()
-        err = float(np.max(np.abs(C @ C.T - np.eye(3))))
-        if err > 1e-9 or np.linalg.det(C) < 0:
-            raise ValueError(
-                "Expected `C_bs` to be a rotation matrix (orthonormal, det +1), got "
-                f"max |C C^T - I| = {err:.3g}, det = {np.linalg.det(C):.6g}"
-            )
+        C = rotation_matrix(self.C_bs, "C_bs", tol=1e-9).copy()
         object.__setattr__(self, "C_bs", readonly(C))
         for attr in ("lever_arm_imu_b", "lever_arm_antenna_b"):
-            arm = as_array(getattr(self, attr), attr, (3,)).copy()
+            arm = lever_arm(getattr(self, attr), attr).copy()
             object.__setattr__(self, attr, readonly(arm))
-        offset = float(as_array(self.imu_time_offset_s, "imu_time_offset_s", ()))
+        offset = scalar(self.imu_time_offset_s, "imu_time_offset_s")
+        at_most(offset, "imu_time_offset_s", MAX_TIME_OFFSET_S, "s",
+                "milliseconds passed as seconds? A difference of time bases (GPS-UTC, a time "
+                "zone) belongs in the reader")
         object.__setattr__(self, "imu_time_offset_s", offset)
 
     @classmethod
@@ -104,9 +112,14 @@ class Mounting:
         ``C_bs = euler_to_dcm(roll, pitch, yaw).T``: the angles are the attitude
         of the body axes in the sensor axes (``C_sb = euler_to_dcm(...)``, ZYX),
         which is ``f_body = Euler_to_CTM([roll, pitch, yaw]) @ f_sensor`` in
-        Groves' and upstream rtklibexplorer's code.
+        Groves' and upstream rtklibexplorer's code. Each angle within +-2 pi
+        (beyond that it was degrees: ``ValueError``).
         """
-        C_sb = euler_to_dcm(roll, pitch, yaw)
+        C_sb = euler_to_dcm(
+            angle(scalar(roll, "roll"), "roll"),
+            angle(scalar(pitch, "pitch"), "pitch"),
+            angle(scalar(yaw, "yaw"), "yaw"),
+        )
         return cls(
             C_sb.T,
             as_array(lever_arm_imu_b, "lever_arm_imu_b", (3,)),

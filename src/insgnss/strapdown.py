@@ -41,6 +41,7 @@ Two APIs, one implementation of the math:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -48,7 +49,19 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import earth
-from ._validate import as_array, increasing_times, positive, warn
+from ._validate import (
+    V_MAX_MPS,
+    angle,
+    as_array,
+    ecef_position,
+    increasing_times,
+    norm_at_most,
+    num,
+    positive,
+    rotation_matrix,
+    scalar,
+    warn,
+)
 from .attitude import (
     FrameRotationZ,
     cross,
@@ -120,6 +133,14 @@ class NavState(_NavGeometry):
         Velocity relative to the Earth, ECEF coordinates [m/s].
     C_pe : ndarray, shape (3, 3)
         Attitude: rotation from platform (body FRD) to e, ``v_e = C_pe @ v_p``.
+
+    Raises
+    ------
+    ValueError
+        Non-finite values; ``r_e`` closer than 6000 km to the Earth's centre (the
+        centre, positions in km); ``|v_e|`` above 1e4 m/s (beyond any vehicle
+        relative to the Earth: km/h or mm/s?); ``C_pe`` not a rotation
+        (``|C C^T - I| > 1e-6``) or a reflection (det -1).
     """
 
     t: float
@@ -128,16 +149,13 @@ class NavState(_NavGeometry):
     C_pe: NDArray[np.float64]
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "t", float(as_array(self.t, "t", ())))
-        object.__setattr__(self, "r_e", as_array(self.r_e, "r_e", (3,)))
-        object.__setattr__(self, "v_e", as_array(self.v_e, "v_e", (3,)))
-        C = as_array(self.C_pe, "C_pe", (3, 3))
-        err = np.abs(C @ C.T - np.eye(3)).max()
-        if err > 1e-6:
-            raise ValueError(
-                f"Expected `C_pe` to be a rotation matrix, got |C C^T - I| = {err:.3g}"
-            )
-        object.__setattr__(self, "C_pe", C)
+        object.__setattr__(self, "t", scalar(self.t, "t"))
+        object.__setattr__(self, "r_e", ecef_position(self.r_e, "r_e", (3,)))
+        v = as_array(self.v_e, "v_e", (3,))
+        norm_at_most(v, "v_e", V_MAX_MPS, "m/s", "a velocity relative to the Earth: km/h or "
+                     "mm/s passed?")
+        object.__setattr__(self, "v_e", v)
+        object.__setattr__(self, "C_pe", rotation_matrix(self.C_pe, "C_pe"))
 
     @classmethod
     def unchecked(cls, t: float, r_e: NDArray, v_e: NDArray, C_pe: NDArray) -> NavState:
@@ -163,6 +181,9 @@ class NavState(_NavGeometry):
     ) -> NavState:
         """State from latitude, longitude [rad], height [m], NED velocity, roll/pitch/yaw [rad].
 
+        The angles are radians: ``lat`` within +-pi/2, ``lon``, ``roll``, ``pitch``
+        and ``yaw`` within +-2 pi (beyond that they were degrees: ``ValueError``).
+
         Examples
         --------
         >>> s = NavState.from_geodetic(0.0, np.radians(45.0), 0.0, 100.0, yaw=np.radians(90))
@@ -172,7 +193,8 @@ class NavState(_NavGeometry):
         Cne = earth.C_ne(lat, lon)
         r = earth.geodetic_to_ecef(lat, lon, h)
         v = Cne @ as_array(v_n, "v_n", (3,))
-        return cls(t, r, v, Cne @ euler_to_dcm(roll, pitch, yaw))
+        angles = (angle(roll, "roll"), angle(pitch, "pitch"), angle(yaw, "yaw"))
+        return cls(t, r, v, Cne @ euler_to_dcm(*angles))
 
 
 @dataclass(frozen=True)
@@ -202,8 +224,28 @@ class NavSeries(_NavGeometry):
         return self[len(self.t) - 1]
 
 
+# --- plausibility of IMU data ------------------------------------------------------------
+_G0 = 9.80665  # standard gravity [m/s^2], the unit of the thresholds below
+#: Largest plausible specific force [m/s^2]: 100 g, beyond any navigation accelerometer.
+MAX_SPECIFIC_FORCE_MPS2 = 100.0 * _G0
+#: Range of the mean specific force over the first seconds [m/s^2]: 0.2 g to 5 g. At
+#: rest it is g (9.8 m/s^2); data in g give 1, rates passed as increments 1/dt times it.
+REST_FORCE_RANGE_MPS2 = (0.2 * _G0, 5.0 * _G0)
+#: Length of the stretch at the start whose mean specific force is tested [s].
+UNIT_CHECK_WINDOW_S = 2.0
+#: Default largest angular rate [rad/s]: 30 rad/s = 1720 deg/s, beyond nearly every
+#: navigation gyro's range; deg/s passed as rad/s exceed it at 30 deg/s.
+MAX_RATE_RADPS = 30.0
+
+
 def increments_from_rates(
-    t: ArrayLike, omega_ip_p: ArrayLike, f_p: ArrayLike
+    t: ArrayLike,
+    omega_ip_p: ArrayLike,
+    f_p: ArrayLike,
+    *,
+    check_units: bool = True,
+    max_rate_radps: float = MAX_RATE_RADPS,
+    max_gap_s: float | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Convert rate samples to increments by the trapezoidal rule.
 
@@ -215,6 +257,11 @@ def increments_from_rates(
         Angular rate [rad/s].
     f_p : array_like, shape (n, 3)
         Specific force [m/s^2].
+    check_units, max_rate_radps, max_gap_s
+        The plausibility checks of :func:`check_increments`, on the rates: the
+        mean ``|f_p|`` over the first 2 s in [0.2 g, 5 g] (when not exactly zero),
+        no ``|f_p|`` above 100 g, ``|omega_ip_p|`` at most ``max_rate_radps``,
+        no interval longer than ``max_gap_s``.
 
     Returns
     -------
@@ -222,22 +269,230 @@ def increments_from_rates(
         End time of each interval (``t[1:]``).
     dtheta_p, dv_p : ndarray, shape (n - 1, 3)
         ``(omega[k-1] + omega[k]) / 2 * dt`` and likewise for ``f``.
+
+    Raises
+    ------
+    ValueError
+        Bad shapes, non-finite values, times not increasing, and the checks above
+        (``f_p`` in g or increments passed as rates, ``omega_ip_p`` in deg/s, a gap
+        in ``t``), each naming the argument.
     """
     t = increasing_times(t, "t")
     w = as_array(omega_ip_p, "omega_ip_p", (len(t), 3))
     f = as_array(f_p, "f_p", (len(t), 3))
-    _check_radians(w, "omega_ip_p")
-    dt = np.diff(t)[:, None]
+    if len(t) > 1:
+        dt = np.diff(t)
+        _check_plausible(
+            t, dt, _norms(w), _norms(f), ("t", "omega_ip_p", "f_p"), rates=True,
+            max_rate_radps=max_rate_radps, max_gap_s=max_gap_s, check_units=check_units,
+        )
+        dt = dt[:, None]
+    else:
+        dt = np.zeros((0, 1))
     return t[1:], 0.5 * (w[1:] + w[:-1]) * dt, 0.5 * (f[1:] + f[:-1]) * dt
 
 
-def _check_radians(w: NDArray, name: str) -> None:
-    # 30 rad/s is ~1700 deg/s, beyond the range of nearly every navigation gyro
-    if w.size and np.abs(w).max() > 30.0:
+def _norms(x: NDArray) -> NDArray[np.float64]:
+    """Row norms of an (n, 3) array, without overflow for rows near 1e300."""
+    out = np.sqrt(np.einsum("ij,ij->i", x, x))
+    big = np.flatnonzero(~np.isfinite(out))
+    for k in big:
+        out[k] = math.hypot(*x[k])
+    return out
+
+
+def _first_above(x: NDArray, limit: float) -> int | None:
+    """Index of the first element above ``limit``, or None."""
+    above = x > limit
+    return int(np.argmax(above)) if above.any() else None
+
+
+def _at(names: tuple[str, str, str], t: NDArray, k: int) -> str:
+    return f"at {names[0]}[{k}] = {t[k]:.12g} s"
+
+
+def _check_plausible(
+    t: NDArray,
+    dt: NDArray,
+    w: NDArray,
+    f: NDArray,
+    names: tuple[str, str, str],
+    *,
+    rates: bool,
+    max_rate_radps: float,
+    max_gap_s: float | None,
+    check_units: bool,
+    t_prev: float | None = None,
+) -> None:
+    """The checks of :func:`check_increments` on per-sample magnitudes.
+
+    ``w``, ``f``: the angular rate and specific force of each sample [rad/s], [m/s^2]
+    (``|dtheta|/dt``, ``|dv|/dt`` for increments, ``|omega|``, ``|f|`` for rates);
+    ``dt`` the intervals, ``dt[k]`` ending at ``t[k]`` (increments) or at
+    ``t[k + 1]`` (rates).
+    """
+    n_t, n_w, n_f = names
+    what_f = f"specific force |{n_f}|" if rates else f"specific force |{n_f}|/dt"
+    what_w = f"angular rate |{n_w}|" if rates else f"angular rate |{n_w}|/dt"
+    verb = "to hold" if rates else "to imply"
+    # (a) one absurd sample: no override, no instrument measures it
+    k = _first_above(f, MAX_SPECIFIC_FORCE_MPS2)
+    if k is not None:
+        cause = "a corrupt sample?" if rates else "rates passed as increments, or a corrupt sample?"
         raise ValueError(
-            f"Expected `{name}` in rad/s, got |value| up to {np.abs(w).max():.4g} "
-            "(degrees per second passed where radians are expected?)"
+            f"Expected `{n_f}` {verb} a {what_f} of at most 100 g "
+            f"({MAX_SPECIFIC_FORCE_MPS2:.4g} m/s^2), got {f[k]:.4g} m/s^2 {_at(names, t, k)} "
+            f"({cause} Beyond the range of any navigation accelerometer: repair or drop "
+            "the sample)"
         )
+    # (d) gaps in the time stamps
+    limit = max(1.0, 50.0 * float(np.median(dt))) if max_gap_s is None else max_gap_s
+    k = _first_above(dt, limit)
+    if k is not None:
+        if rates:
+            t0, span = t[k], f"{n_t}[{k}] to {n_t}[{k + 1}] = {t[k + 1]:.12g} s"
+        elif k:
+            t0, span = t[k - 1], f"{n_t}[{k - 1}] to {n_t}[{k}] = {t[k]:.12g} s"
+        else:
+            t0, span = float(t_prev or 0.0), f"the start to {n_t}[0] = {t[0]:.12g} s"
+        rule = " (default: the larger of 1 s and 50 median intervals)" if max_gap_s is None else ""
+        raise ValueError(
+            f"Expected `{n_t}` without gaps longer than max_gap_s = {limit:.4g} s{rule}, got "
+            f"a gap of {dt[k]:.4g} s at t = {t0:.12g} s ({span}), which would be integrated "
+            "as one interval: split the data or pass max_gap_s"
+        )
+    if not check_units:
+        return
+    # (b) the mean specific force over the first seconds: about g, unless exactly zero
+    t_first = t[0] if rates or t_prev is None else t_prev
+    m = max(1, int(np.searchsorted(t, t_first + UNIT_CHECK_WINDOW_S, side="right")))
+    m = min(m, len(f))
+    mean = float(np.mean(f[:m]))
+    lo, hi = REST_FORCE_RANGE_MPS2
+    if mean > 0.0 and not lo <= mean <= hi:
+        seconds = float(t[m - 1] - t_first)
+        cause = (
+            "accelerations in g, or increments passed as rates?" if rates
+            else "velocity increments in g, or rates passed as increments?"
+        )
+        raise ValueError(
+            f"Expected `{n_f}` in {'m/s^2' if rates else 'm/s (increments over each interval)'}: "
+            f"the mean {what_f} over the first {seconds:.4g} s is {mean:.4g} m/s^2, outside "
+            f"[{lo:.4g}, {hi:.4g}] m/s^2 (0.2 g to 5 g; the specific force at rest is about "
+            f"9.8 m/s^2): {cause} For exotic data (free fall, a centrifuge) pass "
+            "check_units=False"
+        )
+    # (c) the angular rate
+    k = _first_above(w, max_rate_radps)
+    if k is not None:
+        cause = (
+            "degrees per second passed as rad/s?" if rates
+            else "degrees, or rates passed as increments?"
+        )
+        raise ValueError(
+            f"Expected `{n_w}` {verb} an {what_w} of at most max_rate_radps = "
+            f"{max_rate_radps:.4g} rad/s, got {w[k]:.4g} rad/s {_at(names, t, k)}: {cause} "
+            "For a faster rotation pass max_rate_radps (or check_units=False)"
+        )
+
+
+def check_increments(
+    t_prev: float,
+    t: NDArray,
+    dtheta_p: NDArray,
+    dv_p: NDArray,
+    *,
+    names: tuple[str, str, str] = ("t", "dtheta_p", "dv_p"),
+    max_rate_radps: float = MAX_RATE_RADPS,
+    max_gap_s: float | None = None,
+    check_units: bool = True,
+) -> None:
+    """Raise ``ValueError`` for IMU increments that cannot be what they claim to be.
+
+    Catches data that pass every shape check: increments in degrees, velocity
+    increments in g, rates passed as increments, a corrupt sample, a gap in the
+    time stamps. The error names the argument (from ``names``), says what was
+    expected and what came, and how to override the check.
+
+    Parameters
+    ----------
+    t_prev : float
+        Start time of the first interval [s] (the state's time).
+    t : ndarray, shape (n,)
+        End time of each interval [s], strictly increasing, ``t[0] > t_prev``.
+    dtheta_p, dv_p : ndarray, shape (n, 3)
+        Angle [rad] and velocity [m/s] increments, finite (validated by the caller).
+    names : (str, str, str)
+        The names of ``t``, ``dtheta_p``, ``dv_p`` as the caller's user passed them.
+    max_rate_radps : float
+        Largest plausible ``|dtheta|/dt`` [rad/s] (default 30 rad/s, 1720 deg/s).
+    max_gap_s : float or None
+        Longest plausible interval [s]; None: the larger of 1 s and 50 times the
+        median interval (for a single interval, only an explicit value applies).
+    check_units : bool
+        False skips the unit checks (b) and (c) below, for exotic data.
+
+    Raises
+    ------
+    ValueError
+        In this order:
+
+        (a) any ``|dv|/dt`` above 100 g (981 m/s^2): a corrupt sample, or rates
+            passed as increments (no override);
+        (d) an interval longer than ``max_gap_s`` (names ``t``);
+        (b) the mean ``|dv|/dt`` over the first 2 s (at least one sample) outside
+            [0.2 g, 5 g] = [1.961, 49.03] m/s^2, unless it is exactly zero (free
+            fall, the legal zero data of unit tests): velocity increments in g
+            (mean 1), or rates passed as increments (mean g/dt);
+        (c) any ``|dtheta|/dt`` above ``max_rate_radps``: degrees, or rates passed
+            as increments.
+
+    Examples
+    --------
+    >>> t = 0.01 * np.arange(1, 101)
+    >>> dv = np.tile([0.0, 0.0, -9.81 * 0.01], (100, 1))
+    >>> check_increments(0.0, t, np.zeros((100, 3)), dv)  # at rest: passes
+    >>> import textwrap
+    >>> try:  # velocity increments in g
+    ...     check_increments(0.0, t, np.zeros((100, 3)), dv / 9.81)
+    ... except ValueError as e:
+    ...     print(textwrap.fill(str(e), 88))
+    Expected `dv_p` in m/s (increments over each interval): the mean specific force
+    |dv_p|/dt over the first 1 s is 1 m/s^2, outside [1.961, 49.03] m/s^2 (0.2 g to 5 g; the
+    specific force at rest is about 9.8 m/s^2): velocity increments in g, or rates passed as
+    increments? For exotic data (free fall, a centrifuge) pass check_units=False
+    """
+    n = len(t)
+    if n == 0:
+        return
+    if not max_rate_radps > 0.0:
+        positive(max_rate_radps, "max_rate_radps")
+    if max_gap_s is not None and not max_gap_s > 0.0:
+        positive(max_gap_s, "max_gap_s")
+    if n == 1:  # the step API: scalar arithmetic, the array path only to raise
+        dt1 = float(t[0]) - float(t_prev)
+        if dt1 > 0.0 and (max_gap_s is None or dt1 <= max_gap_s):
+            a0, a1, a2 = float(dv_p[0, 0]), float(dv_p[0, 1]), float(dv_p[0, 2])
+            f1 = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2) / dt1
+            lo, hi = REST_FORCE_RANGE_MPS2
+            if f1 <= MAX_SPECIFIC_FORCE_MPS2 and (
+                not check_units or f1 == 0.0 or lo <= f1 <= hi
+            ):
+                b0, b1, b2 = float(dtheta_p[0, 0]), float(dtheta_p[0, 1]), float(dtheta_p[0, 2])
+                w1 = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2) / dt1
+                if not check_units or w1 <= max_rate_radps:
+                    return
+    dt = np.diff(t, prepend=t_prev)
+    if not dt[0] > 0.0:
+        raise ValueError(
+            f"Expected `{names[0]}[0]` > {num(t_prev)} (the start of the first interval), "
+            f"got {num(t[0])}"
+        )
+    _check_plausible(
+        t, dt, _norms(dtheta_p) / dt, _norms(dv_p) / dt, names, rates=False,
+        max_rate_radps=max_rate_radps, max_gap_s=max_gap_s, check_units=check_units,
+        t_prev=float(t_prev),
+    )
 
 
 def _corrected(
@@ -272,6 +527,16 @@ def resolve_gravitation(gravitation: GravityFn | None) -> GravityFn | None:
     return None if gravitation is None or gravitation is earth.gravitation_e else gravitation
 
 
+def _check_state_and_field(state: object, gravitation: object) -> None:
+    if not isinstance(state, NavState):
+        raise TypeError(f"Expected `state` to be a NavState, got {type(state).__name__}")
+    if gravitation is not None and not callable(gravitation):
+        raise TypeError(
+            "Expected `gravitation` to be None (the normal field) or a function "
+            f"g(r_e (n, 3)) -> (n, 3) [m/s^2], got {type(gravitation).__name__} {gravitation!r}"
+        )
+
+
 def step(
     state: NavState,
     t_next: float,
@@ -280,6 +545,10 @@ def step(
     dtheta_prev_p: ArrayLike | None = None,
     dv_prev_p: ArrayLike | None = None,
     gravitation: GravityFn | None = None,
+    *,
+    check_units: bool = True,
+    max_rate_radps: float = MAX_RATE_RADPS,
+    max_gap_s: float | None = None,
 ) -> NavState:
     """Advance the navigation state over one IMU interval.
 
@@ -297,11 +566,25 @@ def step(
     gravitation : callable, optional
         ``g(r_e (n,3)) -> (n,3)`` gravitation [m/s^2] without centrifugal;
         default the normal field :func:`insgnss.earth.gravitation_e`.
+    check_units, max_rate_radps, max_gap_s
+        The plausibility checks of :func:`check_increments` on this one interval:
+        ``|dv_p|/dt`` in [0.2 g, 5 g] or exactly zero, at most 100 g,
+        ``|dtheta_p|/dt`` at most ``max_rate_radps``, ``dt`` at most ``max_gap_s``
+        (only when given).
 
     Returns
     -------
     NavState
         State at ``t_next``.
+
+    Raises
+    ------
+    ValueError
+        ``t_next <= state.t``, bad shapes or non-finite increments, and the checks
+        above (velocity increments in g, angle increments in degrees), each naming
+        the argument.
+    TypeError
+        ``state`` not a NavState, ``gravitation`` not callable.
 
     Examples
     --------
@@ -310,11 +593,17 @@ def step(
     >>> round(float(s1.t), 3)
     0.01
     """
-    dt = float(t_next) - state.t
-    if not np.isfinite(dt) or dt <= 0:
-        raise ValueError(f"Expected `t_next` > state.t = {state.t!r}, got {t_next!r}")
+    _check_state_and_field(state, gravitation)
+    t_next = scalar(t_next, "t_next")
+    dt = t_next - state.t
+    if not dt > 0:
+        raise ValueError(f"Expected `t_next` > state.t = {num(state.t)}, got {num(t_next)}")
     dth = as_array(dtheta_p, "dtheta_p", (3,))
     dv = as_array(dv_p, "dv_p", (3,))
+    check_increments(
+        state.t, np.array([t_next]), dth[None], dv[None], names=("t_next", "dtheta_p", "dv_p"),
+        max_rate_radps=max_rate_radps, max_gap_s=max_gap_s, check_units=check_units,
+    )
     dthp = _ZERO3 if dtheta_prev_p is None else as_array(dtheta_prev_p, "dtheta_prev_p", (3,))
     dvp = _ZERO3 if dv_prev_p is None else as_array(dv_prev_p, "dv_prev_p", (3,))
     grav = resolve_gravitation(gravitation)
@@ -333,7 +622,7 @@ def step(
     r_i1 = r_i + 0.5 * (v_i + v_i1) * dt
     C_ei = FrameRotationZ(_W * dt).as_matrix()
     return NavState.unchecked(
-        float(t_next),
+        t_next,
         C_ei @ r_i1,
         C_ei @ (v_i1 - cross(_W_E, r_i1)),
         C_ei @ (state.C_pe @ rodrigues(phi)),
@@ -429,6 +718,9 @@ def integrate(
     gravitation: GravityFn | None = None,
     *,
     block_seconds: float = 20.0,
+    check_units: bool = True,
+    max_rate_radps: float = MAX_RATE_RADPS,
+    max_gap_s: float | None = None,
 ) -> NavSeries:
     """Integrate a whole array of IMU increments (batch API).
 
@@ -452,11 +744,28 @@ def integrate(
         ones more Python steps (``docs/strapdown.md`` has the timings). A block
         that does not converge in 30 passes issues an
         :class:`insgnss.NumericalWarning`.
+    check_units, max_rate_radps, max_gap_s
+        The plausibility checks of :func:`check_increments`: the mean
+        ``|dv_p|/dt`` over the first 2 s in [0.2 g, 5 g] (when not exactly zero),
+        no ``|dv_p|/dt`` above 100 g, ``|dtheta_p|/dt`` at most ``max_rate_radps``
+        (30 rad/s), no interval longer than ``max_gap_s`` (default the larger of
+        1 s and 50 median intervals). ``check_units=False`` skips the first and
+        the third, for exotic data.
 
     Returns
     -------
     NavSeries
         ``n + 1`` states: the initial one, then one at each ``t[k]``.
+
+    Raises
+    ------
+    ValueError
+        Bad shapes, non-finite values, times not increasing or not after
+        ``state.t``, and the checks above (velocity increments in g, angle
+        increments in degrees, rates passed as increments, a gap), each naming
+        the argument.
+    TypeError
+        ``state`` not a NavState, ``gravitation`` not callable.
 
     Examples
     --------
@@ -465,12 +774,17 @@ def integrate(
     >>> out.r_e.shape
     (3, 3)
     """
+    _check_state_and_field(state, gravitation)
     t = increasing_times(t, "t")
     n = len(t)
     dth = as_array(dtheta_p, "dtheta_p", (n, 3))
     dv = as_array(dv_p, "dv_p", (n, 3))
     if n and t[0] <= state.t:
-        raise ValueError(f"Expected `t[0]` > state.t = {state.t!r}, got {t[0]!r}")
+        raise ValueError(f"Expected `t[0]` > state.t = {num(state.t)}, got {num(t[0])}")
+    check_increments(
+        state.t, t, dth, dv, max_rate_radps=max_rate_radps, max_gap_s=max_gap_s,
+        check_units=check_units,
+    )
     dthp = _ZERO3 if dtheta_prev_p is None else as_array(dtheta_prev_p, "dtheta_prev_p", (3,))
     dvp = _ZERO3 if dv_prev_p is None else as_array(dv_prev_p, "dv_prev_p", (3,))
     positive(block_seconds, "block_seconds")

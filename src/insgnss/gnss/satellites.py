@@ -40,7 +40,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_array
+from .._validate import as_array, num
 from ..attitude import FrameRotationZ, cross
 from ..earth import C_ne, ecef_to_geodetic
 from .time import SECONDS_PER_WEEK, week_difference
@@ -251,11 +251,20 @@ def as_ephemeris_table(ephemerides: EphemerisLike) -> EphemerisTable:
 
 def _as_prn(prn: ArrayLike, name: str = "prn") -> NDArray[np.int64]:
     arr = np.asarray(prn)
-    if arr.dtype.kind not in "iuf" or (
-        arr.dtype.kind == "f" and not np.all(np.isfinite(arr) & (arr == np.round(arr)))
-    ):
-        raise ValueError(f"Expected `{name}` to hold integer PRN numbers, got {arr!r}")
-    return arr.astype(np.int64)
+    if arr.dtype.kind not in "iuf":
+        raise TypeError(f"Expected `{name}` to hold integer PRN numbers, got {prn!r}")
+    bad = ~(np.isfinite(arr) & (arr == np.round(arr))) if arr.dtype.kind == "f" else None
+    if bad is not None and np.any(bad):
+        raise ValueError(
+            f"Expected `{name}` to hold integer PRN numbers, got {num(arr[bad].ravel()[0])}"
+        )
+    out = arr.astype(np.int64)
+    if np.any(out < 1):
+        raise ValueError(
+            f"Expected `{name}` to hold PRN numbers >= 1 (G01 is PRN 1), got "
+            f"{int(out[out < 1].ravel()[0])} (0-based satellite indices?)"
+        )
+    return out
 
 
 def _select(

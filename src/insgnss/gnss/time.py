@@ -14,7 +14,7 @@ import datetime as _dt
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_array
+from .._validate import as_array, num, whole_number
 
 __all__ = [
     "SECONDS_PER_WEEK",
@@ -38,14 +38,51 @@ def gps_week_tow(
 ) -> tuple[int, float]:
     """GPS week and seconds of week of a calendar date-time given in GPS time.
 
+    Parameters
+    ----------
+    year, month, day : int
+        A date on or after the GPS epoch, 1980-01-06 (four-digit year).
+    hour, minute : int
+        In 0..23 and 0..59.
+    second : float
+        In [0, 61) (60.x only in a leap second of a UTC time stamp).
+
+    Raises
+    ------
+    ValueError
+        A field out of range or not a whole number (naming it), a date that does
+        not exist, or one before the GPS epoch.
+    TypeError
+        Text or arrays.
+
     Examples
     --------
     >>> gps_week_tow(2024, 3, 7, 2, 0, 0.0)
     (2304, 352800.0)
     """
-    days = (_dt.date(int(year), int(month), int(day)) - GPS_EPOCH).days
+    y = whole_number(year, "year", 1)
+    mo = whole_number(month, "month", 1, 12)
+    d = whole_number(day, "day", 1, 31)
+    hh = whole_number(hour, "hour", 0, 23)
+    mi = whole_number(minute, "minute", 0, 59)
+    sec = second if type(second) is float else float(as_array(second, "second", ()))
+    if not 0.0 <= sec < 61.0:
+        raise ValueError(f"Expected `second` in [0, 61), got {num(sec)}")
+    try:
+        date = _dt.date(y, mo, d)
+    except ValueError:
+        raise ValueError(
+            f"Expected a calendar date, got {y:04d}-{mo:02d}-{d:02d} (`day` = {d} does not "
+            "exist in that month)"
+        ) from None
+    days = (date - GPS_EPOCH).days
+    if days < 0:
+        raise ValueError(
+            f"Expected a date on or after the GPS epoch 1980-01-06, got {date.isoformat()} "
+            f"(`year` = {y}: a two-digit year, or a date in another time scale?)"
+        )
     week, dow = divmod(days, 7)
-    return int(week), dow * 86400.0 + hour * 3600.0 + minute * 60.0 + float(second)
+    return int(week), dow * 86400.0 + hh * 3600.0 + mi * 60.0 + sec
 
 
 def gps_time(week: ArrayLike, tow: ArrayLike) -> NDArray[np.float64]:
@@ -54,21 +91,40 @@ def gps_time(week: ArrayLike, tow: ArrayLike) -> NDArray[np.float64]:
     Parameters
     ----------
     week : array_like
-        GPS week number (full, not modulo 1024).
+        GPS week number (full, not modulo 1024): whole numbers >= 0.
     tow : array_like
-        Time of week [s].
+        Time of week [s], in [0, 604800).
 
     Returns
     -------
     ndarray
         ``week * SECONDS_PER_WEEK + tow`` [s].
 
+    Raises
+    ------
+    ValueError
+        A negative or fractional week, a time of week outside [0, 604800) s
+        (carry whole weeks into ``week``), non-finite values.
+
     Examples
     --------
     >>> float(gps_time(2374, 243258.499))
     1436038458.499
     """
-    return as_array(week, "week") * SECONDS_PER_WEEK + as_array(tow, "tow")
+    w = as_array(week, "week")
+    bad = (w < 0) | (w != np.round(w))
+    if np.any(bad):
+        raise ValueError(
+            f"Expected `week` to hold whole GPS week numbers >= 0, got {num(w[bad].ravel()[0])}"
+        )
+    s = as_array(tow, "tow")
+    bad = (s < 0.0) | (s >= SECONDS_PER_WEEK)
+    if np.any(bad):
+        raise ValueError(
+            f"Expected `tow` in [0, {SECONDS_PER_WEEK:.0f}) s (a time of week), got "
+            f"{num(s[bad].ravel()[0])} (carry whole weeks into `week`)"
+        )
+    return w * SECONDS_PER_WEEK + s
 
 
 def week_difference(dt: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -18,7 +18,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import earth
-from .._validate import as_array, increasing_times, positive
+from .._validate import (
+    as_array,
+    increasing_times,
+    num,
+    positive,
+    scalar,
+    time_windows,
+    whole_number,
+)
 from ..attitude import cross
 from ..earth import J2 as _J2
 from ..earth import A as _A_WGS84
@@ -167,11 +175,8 @@ def simulate_gnss(
     sr = _sigma3(sigma_r_n, "sigma_r_n")
     sv = _sigma3(sigma_v_n, "sigma_v_n")
     keep = np.ones(len(t), dtype=bool)
-    for j, window in enumerate(outages):
-        w = as_array(window, f"outages[{j}]", (2,))
-        if not w[1] > w[0]:
-            raise ValueError(f"Expected `outages[{j}]` = (t0, t1) with t1 > t0, got {tuple(w)}")
-        keep &= ~((t >= w[0]) & (t <= w[1]))
+    for w0, w1 in time_windows(outages, "outages"):
+        keep &= ~((t >= w0) & (t <= w1))
     t = t[keep]
     rng = np.random.default_rng(rng)
     r_true, v_true = antenna_kinematics(traj, t, lever)
@@ -247,16 +252,13 @@ def nominal_constellation(
     >>> len(ephs), ephs[0].prn, round(float(np.degrees(ephs[0].i0)), 1)
     (31, 1, 55.0)
     """
-    if int(week) != week or week < 0:
-        raise ValueError(f"Expected `week` to be a non-negative integer, got {week!r}")
-    toe = float(toe)
+    week = whole_number(week, "week", 0)
+    toe = scalar(toe, "toe")
     if not 0.0 <= toe < SECONDS_PER_WEEK:
         raise ValueError(
-            f"Expected `toe` in [0, {SECONDS_PER_WEEK:.0f}) s of week, got {toe!r}"
+            f"Expected `toe` in [0, {SECONDS_PER_WEEK:.0f}) s of week, got {num(toe)}"
         )
-    if int(n_sats) != n_sats or not 24 <= n_sats <= 31:
-        raise ValueError(f"Expected `n_sats` to be an integer in 24..31, got {n_sats!r}")
-    n = int(n_sats)
+    n = whole_number(n_sats, "n_sats", 24, 31)
     j = np.arange(n)
     plane = j % 6
     slot = j // 6
@@ -376,7 +378,7 @@ class VisibilityWindow:
         t0 = float(as_array(self.t0_s, "t0_s", ()))
         t1 = float(as_array(self.t1_s, "t1_s", ()))
         if not t1 > t0:
-            raise ValueError(f"Expected t1_s > t0_s, got ({t0!r}, {t1!r})")
+            raise ValueError(f"Expected `t1_s` > `t0_s`, got ({num(t0)}, {num(t1)}) (reversed?)")
         keep = self.keep
         if isinstance(keep, (int, np.integer)):
             if keep < 0:

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._validate import num, positive, scalar, time_windows
 from ..gnss.observables import GnssObservables
 from ..gnss.satellites import EphemerisTable
 from ..imu import INDUSTRIAL, TACTICAL, ImuSpec
@@ -142,11 +143,48 @@ def car_drive(
     GNSS fixes are at the antenna (``lever_arm_p``, body axes) with white noise
     of ``sigma_r_n`` [m] and ``sigma_v_n`` [m/s] in NED.
 
+    Parameters
+    ----------
+    duration_s : float
+        Length of the drive [s], > 0 (at most the trajectory's, if one is given).
+    imu : ImuSpec, optional
+        The IMU's errors (default :data:`insgnss.imu.TACTICAL`).
+    imu_rate_hz, gnss_rate_hz : float
+        Sample rates [Hz], > 0, the GNSS rate at most the IMU rate.
+    outages : sequence of (t0, t1)
+        GNSS outage windows [s], each with ``t1 > t0`` (a list, even of one).
+
     Returns
     -------
     Scenario
-    """
 
+    Raises
+    ------
+    ValueError, TypeError
+        Each naming the argument as passed: a duration or rate that is not
+        positive, a GNSS rate above the IMU rate, ``imu`` not an ImuSpec,
+        malformed outage windows.
+    """
+    duration_s = scalar(duration_s, "duration_s")
+    if not duration_s > 0.0:
+        raise ValueError(f"Expected `duration_s` > 0 s, got {num(duration_s)}")
+    imu_rate_hz = float(positive(imu_rate_hz, "imu_rate_hz"))
+    gnss_rate_hz = float(positive(gnss_rate_hz, "gnss_rate_hz"))
+    if gnss_rate_hz > imu_rate_hz:
+        raise ValueError(
+            f"Expected `gnss_rate_hz` <= imu_rate_hz = {num(imu_rate_hz)} Hz, got "
+            f"{num(gnss_rate_hz)} Hz (the two swapped?)"
+        )
+    if imu is not None and not isinstance(imu, ImuSpec):
+        raise TypeError(
+            f"Expected `imu` to be an ImuSpec (e.g. insgnss.imu.TACTICAL) or None, got "
+            f"{type(imu).__name__} {imu!r}"
+        )
+    outages = time_windows(outages, "outages")
+    if trajectory is not None and not isinstance(trajectory, Trajectory):
+        raise TypeError(
+            f"Expected `trajectory` to be a Trajectory or None, got {type(trajectory).__name__}"
+        )
     imu = TACTICAL if imu is None else imu
     rng = np.random.default_rng(rng)
     if trajectory is None:
@@ -220,8 +258,10 @@ def drive_scenario(
     satellites, ``toe``), the epochs run from the start of the drive at
     ``gnss_rate_hz`` (the first, at the start, is meant for the clock
     initialisation); further keywords go to :func:`simulate_observables`
-    (``clock``, ``windows``, ``slow_error_m``, ``sigma_pr_m``, ...).
+    (``clock``, ``windows``, ``slow_error_m``, ``sigma_pr_m``, ...). The
+    arguments shared with :func:`car_drive` are checked as there.
     """
+    gnss_rate_hz = float(positive(gnss_rate_hz, "gnss_rate_hz"))
     imu = INDUSTRIAL if imu is None else imu
     gen = np.random.default_rng(rng)
     sc = car_drive(duration_s, imu, imu_rate_hz=imu_rate_hz, lever_arm_p=lever_arm_p, rng=gen,

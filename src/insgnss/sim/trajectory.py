@@ -72,7 +72,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from .. import earth
-from .._validate import as_array, increasing_times, positive
+from .._validate import angle, as_array, increasing_times, num, positive
 from ..attitude import cross, euler_to_dcm, quat_to_dcm
 from ..strapdown import GravityFn, NavSeries, NavState
 
@@ -426,7 +426,7 @@ class Trajectory:
         if abs(lat) >= np.pi / 2:
             hint = " (degrees passed where radians are expected?)" if abs(lat) <= 90 else ""
             raise ValueError(f"Expected `lat` in (-pi/2, pi/2) rad, got {lat!r}{hint}")
-        lon = float(as_array(lon, "lon", ()))
+        lon = float(angle(as_array(lon, "lon", ()), "lon"))
         h = float(as_array(h, "h", ()))
         t_start = float(as_array(t_start, "t_start", ()))
         t_end = float(as_array(t_end, "t_end", ()))
@@ -519,7 +519,7 @@ class Trajectory:
             if not isinstance(s, Segment):
                 raise TypeError(f"Expected `segments[{j}]` to be a Segment, got {type(s).__name__}")
         speed = float(positive(speed, "speed", allow_zero=True))
-        heading_rad = float(as_array(heading_rad, "heading_rad", ()))
+        heading_rad = float(angle(as_array(heading_rad, "heading_rad", ()), "heading_rad"))
         flight_path_rad = float(as_array(flight_path_rad, "flight_path_rad", ()))
         if abs(flight_path_rad) >= np.pi / 2:
             raise ValueError(
@@ -668,8 +668,8 @@ class Trajectory:
         slack = 1e-9 * max(1.0, abs(self.t_end))
         if t.size and (t.min() < self.t_start - slack or t.max() > self.t_end + slack):
             raise ValueError(
-                f"Expected `{name}` within the trajectory span [{self.t_start!r}, "
-                f"{self.t_end!r}] s, got values in [{t.min()!r}, {t.max()!r}]"
+                f"Expected `{name}` within the trajectory span [{num(self.t_start)}, "
+                f"{num(self.t_end)}] s, got values in [{num(t.min())}, {num(t.max())}]"
             )
         return t
 
