@@ -156,3 +156,17 @@ def test_quat_cumprod_matches_sequential(n):
         seq[:, k] = att.quat_mul(seq[:, k - 1], q[:, k])
     # rounding: a few ulp per product along the chain; 5000 products ~ 1e-12
     np.testing.assert_allclose(out, seq, atol=1e-12)
+
+
+def test_conversions_refuse_what_is_not_a_rotation():
+    C = _random_dcms(4)
+    flipped = C.copy()
+    flipped[2] = flipped[2] @ np.diag([1.0, 1.0, -1.0])  # one left-handed matrix in a stack
+    for fn, name in ((att.dcm_to_euler, "C_nb"), (att.dcm_to_quat, "C"), (att.dcm_to_rotvec, "C")):
+        fn(C)
+        with pytest.raises(ValueError, match=rf"`{name}`.*reflection"):
+            fn(flipped)
+        # |C C^T - I| of (1 + e) C is about 2 e: 1e-6 is the tolerance
+        fn(C * (1.0 + 4e-7))
+        with pytest.raises(ValueError, match=rf"`{name}`.*orthonormalize"):
+            fn(C * (1.0 + 6e-7))

@@ -147,3 +147,24 @@ def test_bad_inputs():
         earth.ecef_to_geodetic([1.0, 2.0])
     with pytest.raises(ValueError, match="finite"):
         earth.gravity_e([np.nan, 0.0, 6.4e6])
+
+
+def test_positions_near_the_centre_and_out_of_range_angles():
+    # the limit is |r| >= 6.0e6 m (357 km below the polar surface): 1 m either side
+    for fn in (earth.ecef_to_geodetic, earth.gravity_e, earth.gravitation_e,
+               earth.gravitation_gradient_e):
+        fn([6.0e6 + 1.0, 0.0, 0.0])
+        with pytest.raises(ValueError, match=r"`r_e`.*6e\+06 m"):
+            fn([6.0e6 - 1.0, 0.0, 0.0])
+        with pytest.raises(ValueError, match=r"`r_e`.*km\?"):
+            fn(np.array([[6378.137, 0.0, 0.0]]))
+    # on the equator the point is A + h from the centre: h >= 6.0e6 - A = -378137 m
+    earth.geodetic_to_ecef(0.0, 0.0, 6.0e6 - earth.A + 1.0)
+    with pytest.raises(ValueError, match=r"`h`"):
+        earth.geodetic_to_ecef(0.0, 0.0, 6.0e6 - earth.A - 1.0)
+    # longitudes: up to 2 pi (a full turn either way) pass, beyond that they were degrees
+    earth.geodetic_to_ecef(0.0, [-2.0 * np.pi, 2.0 * np.pi], 0.0)
+    with pytest.raises(ValueError, match=r"`lon`.*degrees"):
+        earth.C_ne(0.0, 2.0 * np.pi + 1e-6)
+    with pytest.raises(TypeError, match=r"`h`"):
+        earth.geodetic_to_ecef(0.0, 0.0, ["100"])

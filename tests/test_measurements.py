@@ -597,3 +597,27 @@ def test_nhc_lever_arm_to_the_rear_axle():
     without = NonHolonomic(0.0).linearise(nav, omega, NAV15).z
     np.testing.assert_allclose(with_arm, 0.0, atol=1e-12)
     np.testing.assert_allclose(without, [0.3, 0.0], atol=1e-12)
+
+
+# Upper bounds: each just inside passes, just outside raises (1e-6 relative either side)
+IN_, OUT_ = 1.0 - 1e-6, 1.0 + 1e-6
+BOUNDS: list[tuple[Callable[[float], object], float, str]] = [
+    (lambda x: GnssPosition(0.0, r_e=R_OK, cov_e=x), 1e6, "cov_e"),  # sigma [m]
+    (lambda x: GnssPosition(0.0, r_e=R_OK, cov_e=np.diag([1.0, x * x, 1.0])), 1e6, "cov_e"),
+    (lambda x: GnssVelocity(0.0, cov_e=[0.1, 0.1, x]), 1e4, "cov_e"),  # sigma [m/s]
+    (lambda x: GnssVelocity(0.0, v_e=[0.0, x, 0.0]), 1e4, "v_e"),  # speed [m/s]
+    (lambda x: ZeroVelocity(0.0, sigma_mps=x), 1e4, "sigma_mps"),
+    (lambda x: NonHolonomic(0.0, sigma_mps=[0.1, x]), 1e4, "sigma_mps"),
+    (lambda x: ZeroAngularRate(0.0, sigma_radps=x), 1.0, "sigma_radps"),  # 57 deg/s
+    (lambda x: Heading(0.0, yaw_rad=0.1, sigma_rad=x), 1.0, "sigma_rad"),  # 57 deg
+    (lambda x: Heading(0.0, yaw_rad=-x, sigma_rad=0.01), 2 * np.pi, "yaw_rad"),
+    (lambda x: GnssPosition(0.0, r_e=R_OK, lever_arm_p=[0.0, 0.0, x]), 100.0, "lever_arm_p"),
+    (lambda x: NonHolonomic(0.0, lever_arm_p=[x, 0.0, 0.0]), 100.0, "lever_arm_p"),
+]
+
+
+@pytest.mark.parametrize("make,limit,name", BOUNDS)
+def test_upper_bounds(make, limit, name):
+    make(limit * IN_)
+    with pytest.raises(ValueError, match=f"`{name}`"):
+        make(limit * OUT_)

@@ -622,3 +622,31 @@ def test_bad_types():
     bad = Trajectory.stationary(0.5, 0, 0, 1, gravity_disturbance=lambda r: np.zeros(3))
     with pytest.raises(ValueError, match="gravity_disturbance"):
         bad.kinematics([0.0])
+
+
+def test_car_drive_checks_its_arguments_by_name():
+    from insgnss.sim.scenarios import car_drive
+
+    # the GNSS rate may equal the IMU rate (a fix at every sample), not exceed it
+    sc = car_drive(2.0, imu_rate_hz=10.0, gnss_rate_hz=10.0, rng=0)
+    assert len(sc.t) == 20 and len(sc.gnss.t) == 20
+    with pytest.raises(ValueError, match=r"`gnss_rate_hz` <= imu_rate_hz = 10 Hz"):
+        car_drive(2.0, imu_rate_hz=10.0, gnss_rate_hz=10.5)
+    with pytest.raises(ValueError, match=r"`duration_s` > 0"):
+        car_drive(0.0)
+    with pytest.raises(TypeError, match=r"`duration_s`.*numeric"):
+        car_drive("60")
+    with pytest.raises(ValueError, match=r"`outages\[1\]`.*finite"):
+        car_drive(2.0, outages=[(0.5, 1.0), (np.nan, 1.5)])
+    with pytest.raises(TypeError, match=r"`trajectory`"):
+        car_drive(2.0, trajectory="drive")
+    # a single window in a list removes the fixes inside it (both ends included)
+    sc = car_drive(5.0, rng=0, outages=[(1.5, 3.0)])
+    np.testing.assert_array_equal(sc.gnss.t, [1.0, 4.0, 5.0])
+
+
+def test_trajectory_angles_in_radians():
+    with pytest.raises(ValueError, match=r"`lon`.*degrees"):
+        Trajectory.from_segments(0.8, 370.0, 0.0, 0.0, 0.0, [rest(1.0)])  # degrees
+    with pytest.raises(ValueError, match=r"`heading_rad`.*degrees"):
+        Trajectory.from_segments(0.8, 0.2, 0.0, 0.0, 90.0, [rest(1.0)])

@@ -144,3 +144,125 @@ def test_bad_input():
         NavState(0.0, r, np.zeros(3), 2 * C_pe)
     with pytest.raises(ValueError, match="shape"):
         NavState(0.0, r[:2], np.zeros(3), C_pe)
+
+
+# --- plausibility checks of the IMU data (check_increments) -----------------------------
+G0 = 9.80665
+DT = 0.01
+N = 300  # 3 s at 100 Hz: the unit check sees the first 2 s (200 samples)
+T_END = DT * np.arange(1, N + 1)
+UP = np.array([0.0, 0.0, -1.0])  # any direction: the checks use magnitudes
+IN, OUT = 1.0 - 1e-4, 1.0 + 1e-4  # just inside, just outside a bound (relative)
+
+
+def _dv(f_mps2):
+    """Increments of a constant specific force of magnitude ``f_mps2`` over DT."""
+    return np.tile(UP * f_mps2 * DT, (N, 1))
+
+
+def _dth(w_radps):
+    return np.tile(np.array([0.0, 0.0, w_radps]) * DT, (N, 1))
+
+
+def test_check_increments_mean_specific_force_bounds():
+    check = strapdown.check_increments
+    # the bounds are 0.2 g = 1.96133 m/s^2 and 5 g = 49.03325 m/s^2 (g = 9.80665 m/s^2):
+    # 1e-4 relative either side is 2e-4 / 5e-3 m/s^2, far above the rounding of |dv| / dt
+    for f in (0.2 * G0 * IN, 5.0 * G0 * OUT):
+        with pytest.raises(ValueError, match=r"`dv_p`.*in g, or rates passed as increments"):
+            check(0.0, T_END, _dth(0.0), _dv(f))
+    for f in (0.2 * G0 * OUT, G0, 5.0 * G0 * IN):
+        check(0.0, T_END, _dth(0.0), _dv(f))
+    check(0.0, T_END, _dth(0.0), _dv(0.0))  # exactly zero: free fall, legal
+    # only the mean over the first 2 s counts: g there, 0.1 g after passes ...
+    dv = _dv(G0)
+    dv[200:] *= 0.1
+    check(0.0, T_END, _dth(0.0), dv)
+    # ... and 0.1 g there, g after fails; the 2 s end at t[199] = 2.0 s, so that
+    # 0.1 g in the first 199 samples and g in the 200th still fail: mean 0.1045 g
+    dv = _dv(G0)
+    dv[:199] *= 0.1
+    with pytest.raises(ValueError, match=r"`dv_p`.*first 2 s"):
+        check(0.0, T_END, _dth(0.0), dv)
+    check(0.0, T_END, _dth(0.0), dv, check_units=False)  # the override
+    # the names are the caller's
+    with pytest.raises(ValueError, match=r"`my_dv`"):
+        check(0.0, T_END, _dth(0.0), _dv(1.0), names=("tt", "my_dth", "my_dv"))
+
+
+def test_check_increments_one_sample_above_100_g():
+    check = strapdown.check_increments
+    # 100 g = 980.665 m/s^2 in one sample; the mean over 2 s stays about 1.5 g
+    for scale, raises in ((IN, False), (OUT, True)):
+        dv = _dv(G0)
+        dv[150] = UP * 100.0 * G0 * scale * DT
+        if raises:
+            with pytest.raises(ValueError, match=r"`dv_p`.*100 g.*t\[150\] = 1.51 s"):
+                check(0.0, T_END, _dth(0.0), dv)
+            with pytest.raises(ValueError, match=r"`dv_p`.*100 g"):  # no override
+                check(0.0, T_END, _dth(0.0), dv, check_units=False)
+        else:
+            check(0.0, T_END, _dth(0.0), dv)
+
+
+def test_check_increments_angular_rate_bound():
+    check = strapdown.check_increments
+    dv = _dv(G0)
+    # default 30 rad/s (1719 deg/s); a rate of 0.5 rad/s passed as increments at
+    # 100 Hz is 50 rad/s, 0.5 deg passed as rad in 0.01 s is 50 rad/s too
+    check(0.0, T_END, _dth(30.0 * IN), dv)
+    with pytest.raises(ValueError, match=r"`dtheta_p`.*degrees, or rates passed as increments"):
+        check(0.0, T_END, _dth(30.0 * OUT), dv)
+    check(0.0, T_END, _dth(50.0), dv, max_rate_radps=50.0 / IN)
+    with pytest.raises(ValueError, match=r"max_rate_radps = 50 rad/s"):
+        check(0.0, T_END, _dth(50.0 * OUT), dv, max_rate_radps=50.0)
+    check(0.0, T_END, _dth(50.0), dv, check_units=False)
+
+
+def test_check_increments_gaps():
+    check = strapdown.check_increments
+    dv, dth = _dv(G0), _dth(0.0)
+    # default limit max(1 s, 50 median intervals): 50 * 0.01 s = 0.5 s, so 1 s; the
+    # interval that ends at t[100] lasts 0.01 s + the added shift
+    for shift, raises in ((1.0 * IN - DT, False), (1.0 * OUT - DT, True)):
+        t = np.where(np.arange(N) >= 100, T_END + shift, T_END)
+        if raises:
+            with pytest.raises(ValueError, match=r"`t`.*gap of 1 s at t = 1 s.*max_gap_s"):
+                check(0.0, t, dth, dv)
+            with pytest.raises(ValueError, match=r"gap"):  # not a unit check
+                check(0.0, t, dth, dv, check_units=False)
+        else:
+            check(0.0, t, dth, dv)
+    # at 20 Hz the default is 50 * 0.05 s = 2.5 s
+    t20 = 0.05 * np.arange(1, N + 1)
+    t20 = np.where(np.arange(N) >= 100, t20 + 2.5 * IN - 0.05, t20)
+    check(0.0, t20, dth * 5, dv * 5)
+    # an explicit max_gap_s, either way; and the first interval counts (from t_prev)
+    t = np.where(np.arange(N) >= 100, T_END + 29.99, T_END)
+    check(0.0, t, dth, dv, max_gap_s=30.0 * OUT)
+    with pytest.raises(ValueError, match=r"max_gap_s = 0.5 s, got a gap of 0.61 s at t = -0.6 s"):
+        check(-0.6, T_END, dth, dv, max_gap_s=0.5)  # from t_prev = -0.6 s to t[0] = 0.01 s
+
+
+def test_check_increments_through_the_public_functions():
+    r, C_pe, f_p, w_p = rest_readings()
+    s0 = NavState(0.0, r, np.zeros(3), C_pe)
+    dth, dv = np.tile(w_p * DT, (N, 1)), np.tile(f_p * DT, (N, 1))
+    with pytest.raises(ValueError, match=r"`dv_p`.*in g"):
+        strapdown.integrate(s0, T_END, dth, dv / G0)
+    out = strapdown.integrate(s0, T_END, dth, dv / G0, check_units=False)
+    assert len(out) == N + 1
+    # step: one interval, the same bounds on its own |dv| / dt
+    with pytest.raises(ValueError, match=r"`dv_p`.*first 0.01 s"):
+        strapdown.step(s0, DT, dth[0], dv[0] / G0)
+    strapdown.step(s0, DT, dth[0], dv[0] / G0, check_units=False)
+    strapdown.step(s0, DT, np.zeros(3), np.zeros(3))  # zero data: legal
+    with pytest.raises(ValueError, match=r"`t_next`.*gap"):
+        strapdown.step(s0, 2.0, dth[0], dv[0] * 200, max_gap_s=1.0)
+    # the rates variant names f_p and omega_ip_p
+    w, f = np.tile(w_p, (N, 1)), np.tile(f_p, (N, 1))
+    with pytest.raises(ValueError, match=r"`f_p`.*accelerations in g"):
+        strapdown.increments_from_rates(T_END, w, f / G0)
+    with pytest.raises(ValueError, match=r"`omega_ip_p`.*degrees per second"):
+        strapdown.increments_from_rates(T_END, np.degrees(w) + [0.0, 0.0, 40.0], f)
+    strapdown.increments_from_rates(T_END, w, f / G0, check_units=False)
