@@ -61,7 +61,14 @@ from .gating import DEFAULT_GATES, Gate, fading_scale
 from .imu import ImuSpec
 from .measurements import TIME_TOLERANCE_S, Measurement, correct_state
 from .results import FilterResult, UpdateResult
-from .strapdown import GravityFn, NavSeries, NavState, integrate_unchecked, resolve_gravitation
+from .strapdown import (
+    GravityFn,
+    NavSeries,
+    NavState,
+    check_increments,
+    integrate_unchecked,
+    resolve_gravitation,
+)
 
 __all__ = [
     "AuxModel",
@@ -589,7 +596,8 @@ class ErrorStateEKF:
 
     # --- prediction ------------------------------------------------------------------
 
-    def predict(self, t: ArrayLike, dtheta_p: ArrayLike, dv_p: ArrayLike) -> NavSeries:
+    def predict(self, t: ArrayLike, dtheta_p: ArrayLike, dv_p: ArrayLike, *,
+                check_units: bool = True, max_gap_s: float | None = None) -> NavSeries:
         """Integrate IMU increments from :attr:`t` to ``t[-1]``.
 
         Parameters
@@ -599,6 +607,10 @@ class ErrorStateEKF:
         dtheta_p, dv_p : array_like, shape (n, 3) or (3,)
             Raw (measured) angle [rad] and velocity [m/s] increments; closed loop
             removes the running sensor-error estimates.
+        check_units, max_gap_s
+            Overrides of the plausibility checks of
+            :func:`insgnss.strapdown.check_increments` (increments in degrees or g,
+            rates passed as increments, gaps in the time stamps).
 
         Returns
         -------
@@ -620,6 +632,7 @@ class ErrorStateEKF:
                 f"Expected `t[0]` > the filter time {self.t!r}, got {t[0]!r} "
                 "(IMU time repeating or going back?)"
             )
+        check_increments(self.t, t, dth, dv, check_units=check_units, max_gap_s=max_gap_s)
         return self.predict_unchecked(t, dth, dv)
 
     def predict_unchecked(self, t: NDArray, dtheta_p: NDArray, dv_p: NDArray) -> NavSeries:
@@ -849,6 +862,8 @@ class ErrorStateEKF:
         outages: Sequence[tuple[float, float]] = (),
         outage_kinds: Sequence[str] = ("gnss_pos", "gnss_vel"),
         store_smoother: bool = False,
+        check_units: bool = True,
+        max_gap_s: float | None = None,
     ) -> FilterResult:
         """Process a whole data set: :func:`insgnss.runner.run` on this filter.
 
@@ -870,6 +885,9 @@ class ErrorStateEKF:
             them are withheld (the withheld ones are counted in the result).
         store_smoother : bool
             Keep what the RTS smoother needs (priors, posteriors, transitions).
+        check_units, max_gap_s
+            Overrides of the plausibility checks of the IMU data
+            (:func:`insgnss.strapdown.check_increments`).
 
         Returns
         -------
@@ -879,4 +897,5 @@ class ErrorStateEKF:
         return runner.run(self, t, dtheta_p, dv_p, measurements,
                           record_interval_s=record_interval_s, output_every=output_every,
                           outages=outages, outage_kinds=outage_kinds,
-                          store_smoother=store_smoother)
+                          store_smoother=store_smoother, check_units=check_units,
+                          max_gap_s=max_gap_s)

@@ -31,7 +31,7 @@ from .errors import StateLayout
 from .gating import Gate
 from .measurements import TIME_TOLERANCE_S, Measurement, correct_state
 from .results import FilterResult, Health, InnovationRecord, SmootherRecords, UpdateResult
-from .strapdown import NavSeries, NavState
+from .strapdown import NavSeries, NavState, check_increments
 
 __all__ = ["StepFilter", "Split", "split_at", "Recorder", "run"]
 
@@ -374,6 +374,8 @@ def run(
     outages: Sequence[tuple[float, float]] = (),
     outage_kinds: Sequence[str] = ("gnss_pos", "gnss_vel"),
     store_smoother: bool = False,
+    check_units: bool = True,
+    max_gap_s: float | None = None,
 ) -> FilterResult:
     """Process a whole data set with a filter, from its current time.
 
@@ -389,8 +391,10 @@ def run(
     ------
     ValueError
         No IMU interval, times not increasing or not after the filter's time,
-        non-finite data, a measurement outside the IMU span, ``output_every < 1``,
-        a negative ``record_interval_s``.
+        non-finite or implausible IMU data (:func:`insgnss.strapdown.check_increments`),
+        a measurement outside the IMU span, ``output_every`` not an int >= 1, a
+        negative ``record_interval_s``, outage windows that are not increasing
+        pairs, an unknown kind in ``outage_kinds``.
     TypeError
         A measurement that is not a :class:`~insgnss.measurements.Measurement`.
     """
@@ -402,6 +406,7 @@ def run(
         raise ValueError("Expected at least one IMU interval, got none")
     if t[0] <= kf.t:
         raise ValueError(f"Expected `t[0]` > the filter time {kf.t!r}, got {t[0]!r}")
+    check_increments(kf.t, t, dth, dv, check_units=check_units, max_gap_s=max_gap_s)
     positive(record_interval_s, "record_interval_s", allow_zero=True)
     if isinstance(output_every, bool) or not isinstance(output_every, int | np.integer) \
             or output_every < 1:
