@@ -482,7 +482,9 @@ def check_increments(
                 w1 = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2) / dt1
                 if not check_units or w1 <= max_rate_radps:
                     return
-    dt = np.diff(t, prepend=t_prev)
+    dt = np.empty(n)
+    dt[0] = t[0] - t_prev
+    np.subtract(t[1:], t[:-1], out=dt[1:])
     if not dt[0] > 0.0:
         raise ValueError(
             f"Expected `{names[0]}[0]` > {num(t_prev)} (the start of the first interval), "
