@@ -270,7 +270,20 @@ simple(
     lambda: integrate(NAV0, T, DTH, DV, block_seconds=0.0),
 )
 simple("step: dt backwards", r"t_next", lambda: step(NAV0, -0.01, DTH[0], DV[0]))
-simple("step: dv in g", r"dv_p", lambda: step(NAV0, 0.01, DTH[0], DV[0] / G))
+simple(
+    "step: a rate passed as the angle increment",
+    r"dtheta_p",
+    lambda: step(NAV0, 0.01, np.array([0.0, 0.0, 0.5]), DV[0]),
+)
+
+
+def _stream_in_g() -> None:
+    kf = _kf()
+    for k in range(N):  # one sample at a time, the step API of a real-time loop
+        kf.predict(T[k], DTH[k], DV[k] / G)
+
+
+simple("predict: a stream of velocity increments in g", r"dv_p", _stream_in_g)
 simple(
     "increments_from_rates: increments passed as rates",
     r"f_p",

@@ -252,11 +252,15 @@ def test_check_increments_through_the_public_functions():
         strapdown.integrate(s0, T_END, dth, dv / G0)
     out = strapdown.integrate(s0, T_END, dth, dv / G0, check_units=False)
     assert len(out) == N + 1
-    # step: one interval, the same bounds on its own |dv| / dt
-    with pytest.raises(ValueError, match=r"`dv_p`.*first 0.01 s"):
-        strapdown.step(s0, DT, dth[0], dv[0] / G0)
-    strapdown.step(s0, DT, dth[0], dv[0] / G0, check_units=False)
+    # step: one interval of 0.01 s is below UNIT_CHECK_MIN_SPAN_S (0.5 s): one sample
+    # of a stream may be a shock, so the mean-force check needs half a second of data
+    strapdown.step(s0, DT, dth[0], dv[0] / G0)
+    with pytest.raises(ValueError, match=r"`dv_p`.*first 0.6 s"):
+        strapdown.step(s0, 0.6, dth[0] * 60, dv[0] * 60 / G0)
+    strapdown.step(s0, 0.6, dth[0] * 60, dv[0] * 60 / G0, check_units=False)
     strapdown.step(s0, DT, np.zeros(3), np.zeros(3))  # zero data: legal
+    with pytest.raises(ValueError, match=r"`dtheta_p`"):  # the rate bound is per sample
+        strapdown.step(s0, DT, np.array([0.0, 0.0, 0.5]), dv[0])
     with pytest.raises(ValueError, match=r"`t_next`.*gap"):
         strapdown.step(s0, 2.0, dth[0], dv[0] * 200, max_gap_s=1.0)
     # the rates variant names f_p and omega_ip_p

@@ -62,6 +62,8 @@ from .imu import ImuSpec
 from .measurements import TIME_TOLERANCE_S, Measurement, correct_state
 from .results import FilterResult, UpdateResult
 from .strapdown import (
+    REST_FORCE_RANGE_MPS2,
+    UNIT_CHECK_WINDOW_S,
     GravityFn,
     NavSeries,
     NavState,
@@ -536,6 +538,8 @@ class ErrorStateEKF:
         self._beta_w = 1.0 / config.imu.gyro_bias_tau
         self.last_transition: NDArray[np.float64] | None = None
         self.gate = config.make_gate()
+        #: (sum |dv|, sum dt) of the first seconds given to predict, for the unit check
+        self._units_probe: tuple[float, float] | None = (0.0, 0.0)
         #: the states a fading update inflates: navigation and auxiliary (receiver) blocks
         self._fade_index = np.concatenate(
             [np.arange(self.layout[b].start, self.layout[b].stop)
@@ -633,7 +637,30 @@ class ErrorStateEKF:
                 "(IMU time repeating or going back?)"
             )
         check_increments(self.t, t, dth, dv, check_units=check_units, max_gap_s=max_gap_s)
+        if check_units and self._units_probe is not None:
+            self._probe_units(t, dv)
         return self.predict_unchecked(t, dth, dv)
+
+    def _probe_units(self, t: NDArray, dv: NDArray) -> None:
+        """The mean specific force of a stream's first seconds, however it is chunked."""
+        if self._units_probe is None:
+            return
+        dv_sum, dt_sum = self._units_probe
+        dt_sum += float(t[-1] - self.t)
+        dv_sum += float(np.sqrt((dv * dv).sum(axis=1)).sum())
+        self._units_probe = (dv_sum, dt_sum)
+        if dt_sum < UNIT_CHECK_WINDOW_S:
+            return
+        self._units_probe = None
+        mean = dv_sum / dt_sum
+        lo, hi = REST_FORCE_RANGE_MPS2
+        if mean > 0.0 and not lo <= mean <= hi:
+            raise ValueError(
+                f"Expected `dv_p` in m/s (increments over each interval): the mean specific "
+                f"force of the first {dt_sum:.4g} s given to predict is {mean:.4g} m/s^2, "
+                f"outside [{lo:.4g}, {hi:.4g}] m/s^2 (0.2 g to 5 g): velocity increments in "
+                "g, or rates passed as increments? For exotic data pass check_units=False"
+            )
 
     def predict_unchecked(self, t: NDArray, dtheta_p: NDArray, dv_p: NDArray) -> NavSeries:
         """:meth:`predict` without its input checks (for data validated once, as by :meth:`run`).

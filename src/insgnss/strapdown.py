@@ -233,6 +233,9 @@ MAX_SPECIFIC_FORCE_MPS2 = 100.0 * _G0
 REST_FORCE_RANGE_MPS2 = (0.2 * _G0, 5.0 * _G0)
 #: Length of the stretch at the start whose mean specific force is tested [s].
 UNIT_CHECK_WINDOW_S = 2.0
+#: shortest span of data the mean-specific-force check (b) is applied to [s]: a
+#: single sample of a stream may be a shock or a dip, a mean over 0.5 s is not
+UNIT_CHECK_MIN_SPAN_S = 0.5
 #: Default largest angular rate [rad/s]: 30 rad/s = 1720 deg/s, beyond nearly every
 #: navigation gyro's range; deg/s passed as rad/s exceed it at 30 deg/s.
 MAX_RATE_RADPS = 30.0
@@ -369,8 +372,8 @@ def _check_plausible(
     m = min(m, len(f))
     mean = float(np.mean(f[:m]))
     lo, hi = REST_FORCE_RANGE_MPS2
-    if mean > 0.0 and not lo <= mean <= hi:
-        seconds = float(t[m - 1] - t_first)
+    seconds = float(t[m - 1] - t_first)
+    if mean > 0.0 and not lo <= mean <= hi and seconds >= UNIT_CHECK_MIN_SPAN_S:
         cause = (
             "accelerations in g, or increments passed as rates?" if rates
             else "velocity increments in g, or rates passed as increments?"
@@ -440,8 +443,11 @@ def check_increments(
         (a) any ``|dv|/dt`` above 100 g (981 m/s^2): a corrupt sample, or rates
             passed as increments (no override);
         (d) an interval longer than ``max_gap_s`` (names ``t``);
-        (b) the mean ``|dv|/dt`` over the first 2 s (at least one sample) outside
-            [0.2 g, 5 g] = [1.961, 49.03] m/s^2, unless it is exactly zero (free
+        (b) the mean ``|dv|/dt`` over the first 2 s outside [0.2 g, 5 g] =
+            [1.961, 49.03] m/s^2, when the data cover at least 0.5 s
+            (:data:`UNIT_CHECK_MIN_SPAN_S`: one sample of a stream may be a shock;
+            :class:`insgnss.ekf.ErrorStateEKF` checks a stream over its first
+            seconds instead) and unless the mean is exactly zero (free
             fall, the legal zero data of unit tests): velocity increments in g
             (mean 1), or rates passed as increments (mean g/dt);
         (c) any ``|dtheta|/dt`` above ``max_rate_radps``: degrees, or rates passed
@@ -476,7 +482,7 @@ def check_increments(
             f1 = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2) / dt1
             lo, hi = REST_FORCE_RANGE_MPS2
             if f1 <= MAX_SPECIFIC_FORCE_MPS2 and (
-                not check_units or f1 == 0.0 or lo <= f1 <= hi
+                not check_units or f1 == 0.0 or lo <= f1 <= hi or dt1 < UNIT_CHECK_MIN_SPAN_S
             ):
                 b0, b1, b2 = float(dtheta_p[0, 0]), float(dtheta_p[0, 1]), float(dtheta_p[0, 2])
                 w1 = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2) / dt1
