@@ -625,6 +625,178 @@ def test_read_rinex_obs(tmp_path: Path) -> None:
         read_rinex_obs(p2)
 
 
+def _obs_lines(*epochs: tuple[float, list[str]]) -> str:
+    """A small GPS observation file: each epoch (second of 2024-03-07 00:53, satellites)."""
+    head = _hdr("     3.04           OBSERVATION DATA    G: GPS", "RINEX VERSION / TYPE")
+    head += _hdr("G    3 C1C D1C S1C", "SYS / # / OBS TYPES")
+    head += _hdr("", "END OF HEADER")
+    body = ""
+    for sec, sats in epochs:
+        body += f"> 2024 03 07 00 53 {sec:010.7f}  0{len(sats):3d}\n"
+        body += "".join(f"{sat}{21548635.724:14.3f} 8{-2650.5:14.3f} 8{44.0:14.3f} 8\n"
+                        for sat in sats)
+    return head + body
+
+
+@pytest.mark.parametrize(
+    ("kind", "line", "match"),
+    [
+        ("back", 6, r"epoch '2024 03 07 00 53 00.5000000' goes back from the previous epoch "
+                    r"\(line 4\)"),
+        ("repeat", 6, "repeats the previous epoch"),
+        ("garbage prn", 7, "satellite 'Gx5' is not G01-G99"),
+        ("prn 00", 7, "satellite 'G00' is not G01-G99"),
+        ("twice", 6, "G05 appears twice"),
+        ("short epoch", 6, "announced 2 satellites and has 1"),
+        ("no system letter", 6, "expected a satellite"),
+        ("negative count", 4, "satellite count -1"),
+        ("count beyond the end", 4, "file ends"),
+        ("bad value", 5, "cannot read a number"),
+        ("infinite value", 5, "not finite"),
+        ("month 13", 4, "not a date"),
+        ("hour 25", 4, "not a time of day"),
+    ],
+)
+def test_read_rinex_obs_bad_records_name_file_and_line(
+    tmp_path: Path, kind: str, line: int, match: str
+) -> None:
+    good = _obs_lines((1.0, ["G05"]), (2.0, ["G05", "G12"]))
+    lines = good.splitlines()  # 1-3 header, 4 epoch, 5 G05, 6 epoch, 7 G05, 8 G12
+    if kind in ("back", "repeat"):
+        lines[5] = lines[5].replace("02.0000000", "00.5000000" if kind == "back" else "01.0000000")
+    elif kind == "garbage prn":
+        lines[5] = "> 2024 03 07 00 53 02.0000000  0  1"
+        lines[6] = lines[6].replace("G05", "Gx5")
+        del lines[7]
+    elif kind == "prn 00":
+        lines[5] = "> 2024 03 07 00 53 02.0000000  0  1"
+        lines[6] = lines[6].replace("G05", "G00")
+        del lines[7]
+    elif kind == "twice":
+        lines[7] = lines[7].replace("G12", "G05")
+        line = 8
+    elif kind == "short epoch":
+        lines[3] = lines[3].replace("  0  1", "  0  2")
+    elif kind == "no system letter":
+        lines[4] = "  5" + lines[4][3:]
+        line = 5
+    elif kind == "negative count":
+        lines[3] = lines[3].replace("  0  1", "  0 -1")
+    elif kind == "count beyond the end":
+        lines[3] = lines[3].replace("  0  1", "  4 99")
+    elif kind == "bad value":
+        lines[4] = lines[4].replace("21548635.724", "21548635.7_4")
+    elif kind == "infinite value":
+        lines[4] = lines[4][:3] + "1e999".rjust(14) + lines[4][17:]
+    elif kind == "month 13":
+        lines[3] = lines[3].replace("2024 03 07", "2024 13 07")
+    else:
+        lines[3] = lines[3].replace(" 00 53 ", " 25 53 ")
+    p = tmp_path / f"bad_{kind.replace(' ', '_')}.obs"  # lines: 1-3 header, 4 and 6 epochs
+    p.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError, match=rf"{p.name}, line {line}: .*{match}"):
+        read_rinex_obs(p)
+
+
+def test_read_rinex_obs_header_checks_and_empty_files(tmp_path: Path) -> None:
+    good = _obs_lines((1.0, ["G05"]))
+    p = tmp_path / "count.obs"
+    p.write_text(good.replace("G    3 C1C D1C S1C", "G    4 C1C D1C S1C"))
+    with pytest.raises(ValueError, match=r"count.obs, line 2: .*announce 4 types, .*list 3"):
+        read_rinex_obs(p)
+    p = tmp_path / "empty.obs"
+    p.write_text(good.split(">")[0])
+    with pytest.raises(ValueError, match="empty.obs: the file has a header but no observation"):
+        read_rinex_obs(p)
+    with pytest.raises(TypeError, match="`doppler_code`"):
+        read_rinex_obs(tmp_path / "count.obs", doppler_code=1)  # type: ignore[arg-type]
+    # a non-ASCII byte in a comment does not refuse the file (one byte, one column)
+    p = tmp_path / "latin.obs"
+    end = _hdr("", "END OF HEADER")
+    p.write_bytes(good.replace(end, _hdr("M\xfcnchen", "COMMENT") + end).encode("latin-1"))
+    assert read_rinex_obs(p).prn.tolist() == [5]
+
+
+def _nav_text(*edits: tuple[int, int, str]) -> str:
+    """The lab 03 record with fields replaced: (record line, column, 19-character text)."""
+    lines = LAB03_RECORD.splitlines()
+    for row, col, text in edits:
+        lines[row] = lines[row][:col] + text.rjust(19) + lines[row][col + 19:]
+    return _nav_header() + "\n".join(lines) + "\n"
+
+
+@pytest.mark.parametrize(
+    ("edit", "line", "match"),
+    [
+        ((2, 23, "1.5E+00"), 5, "eccentricity = 1.5 outside"),
+        ((2, 61, "5.153E+01"), 5, "sqrtA = 51.53 outside"),
+        ((4, 4, "5.5E+01"), 7, r"inclination i0 = 55.0 outside \[0, pi\] rad \(in degrees"),
+        ((1, 61, "-1.8E+02"), 4, "M0 = -180.0 beyond 2 pi"),
+        ((3, 4, "6.048E+05"), 6, r"toe = 604800.0 outside \[0, 604800\)"),
+        ((5, 42, "2304.5"), 8, "week = 2304.5 is not a GPS week"),
+        ((6, 23, "-1.0E+00"), 9, "health = -1.0 is not a non-negative integer"),
+        ((1, 4, "nan"), 4, "'nan' is not finite"),
+        ((1, 4, "1.0E+999"), 4, "not finite"),
+        ((1, 4, "1_93.0"), 4, "cannot read a number from '1_93.0'"),
+    ],
+)
+def test_read_rinex_nav_bad_values_name_file_and_line(
+    tmp_path: Path, edit: tuple[int, int, str], line: int, match: str
+) -> None:
+    p = tmp_path / "bad.rnx"
+    p.write_text(_nav_text(edit))
+    with pytest.raises(ValueError, match=rf"bad.rnx, line {line}: .*{match}"):
+        read_rinex_nav(p)
+
+
+def test_read_rinex_nav_bad_records_and_files(tmp_path: Path) -> None:
+    good = _nav_text()
+    cases = {
+        "prn.rnx": (good.replace("G04 2024", "Gx4 2024"), 3, "cannot read PRN and epoch"),
+        "prn0.rnx": (good.replace("G04 2024", "G00 2024"), 3, "PRN 'G00' is not G01-G99"),
+        "month.rnx": (good.replace("G04 2024 03", "G04 2024 13"), 3, "not a date"),
+        "nine.rnx": (good + "      .100000000000E+01\n", 3, "has 9 lines, expected 8"),
+        "seven.rnx": ("\n".join(good.splitlines()[:-1]) + "\n", 3, "has 7 lines, expected 8"),
+        "blank.rnx": (good.replace("\n     -.653", "\n\n     -.653"), 3, "has 2 lines"),
+    }
+    for name, (text, line, match) in cases.items():
+        p = tmp_path / name
+        p.write_text(text)
+        with pytest.raises(ValueError, match=rf"{name}, line {line}: .*{match}"):
+            read_rinex_nav(p)
+    glonass_only = _nav_header("M") + "R03 2024 03 07 02 15 00" + _d19(1e-4) * 3 + "\n"
+    p = tmp_path / "glo.rnx"
+    p.write_text(glonass_only + ("    " + _d19(1.0) * 4 + "\n") * 3)
+    with pytest.raises(ValueError, match=r"glo.rnx: no GPS navigation records \(1 records"):
+        read_rinex_nav(p)
+
+
+@pytest.mark.parametrize("reader", [read_rinex_nav, read_rinex_obs])
+def test_rinex_readers_refuse_damaged_files_by_name(tmp_path: Path, reader) -> None:
+    text = _nav_text() if reader is read_rinex_nav else _obs_lines((1.0, ["G05"]))
+    packed = gzip.compress(text.encode())
+    cases = {
+        "junk.rnx.gz": (b"\x1f\x8b\x08\x00garbage", "gzip"),
+        "cut.rnx.gz": (packed[: len(packed) // 2], "gzip"),
+        "flipped.rnx.gz": (packed[:20] + bytes([packed[20] ^ 0xFF]) + packed[21:], "gzip"),
+        "binary.rnx": (text.encode()[:100] + b"\x00\x01\x02" + text.encode()[100:], "NUL"),
+    }
+    for name, (data, match) in cases.items():
+        p = tmp_path / name
+        p.write_bytes(data)
+        with pytest.raises(ValueError, match=rf"{name}.*{match}"):
+            reader(p)
+    missing = tmp_path / "missing.rnx"
+    with pytest.raises(FileNotFoundError, match="missing.rnx"):
+        reader(missing)
+    with pytest.raises(ValueError, match="missing.rnx"):  # the same error, also a ValueError
+        reader(missing)
+    # gzip content is read whatever the name, and a UTF-8 byte-order mark is skipped
+    (tmp_path / "packed.rnx").write_bytes(packed)
+    (tmp_path / "bom.rnx").write_bytes(b"\xef\xbb\xbf" + text.encode())
+    assert type(reader(tmp_path / "packed.rnx")) is type(reader(tmp_path / "bom.rnx"))
+
+
 # ---------------------------------------------------------------------------
 # Bad input
 # ---------------------------------------------------------------------------

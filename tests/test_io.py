@@ -284,6 +284,91 @@ def test_pos_reads_gzip_and_plain_alike(tmp_path, pos_lines):
     np.testing.assert_array_equal(a.t_gps, b.t_gps)
 
 
+def test_pos_with_a_utf8_byte_order_mark_is_read(tmp_path, pos_lines):
+    plain = tmp_path / "plain.pos"
+    plain.write_text("\n".join(pos_lines[:20]) + "\n")
+    marked = tmp_path / "marked.pos"
+    marked.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())
+    windows = tmp_path / "crlf.pos"  # and Windows line ends
+    windows.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes().replace(b"\n", b"\r\n"))
+    a = read_pos(plain)
+    for p in (marked, windows):
+        b = read_pos(p)
+        assert b.n_epochs == a.n_epochs == 19
+        np.testing.assert_array_equal(b.t_gps, a.t_gps)
+        np.testing.assert_array_equal(b.r_e, a.r_e)
+
+
+def _damaged_files(tmp_path: Path, text: str, suffix: str) -> dict[Path, str]:
+    """Files that are not (readable) text: each with the message part naming what is wrong."""
+    packed = gzip.compress(text.encode())
+    files = {
+        "junk": (b"\x1f\x8b\x08\x00garbage", "end-of-stream"),
+        "cut": (packed[: len(packed) // 2], "end-of-stream"),
+        "flipped": (packed[:30] + bytes([packed[30] ^ 0x55]) + packed[31:], "gzip"),
+        "nul": (text.encode()[:150] + b"\x00" + text.encode()[150:], "a NUL byte"),
+        "latin1": (text.encode()[:150] + b"\xe9" + text.encode()[150:], "is not UTF-8"),
+    }
+    out = {}
+    for stem, (data, match) in files.items():
+        p = tmp_path / f"{stem}{suffix}"
+        p.write_bytes(data)
+        out[p] = match
+    return out
+
+
+def test_pos_damaged_and_missing_files_name_the_file(tmp_path, pos_lines):
+    for p, match in _damaged_files(tmp_path, "\n".join(pos_lines[:20]) + "\n", ".pos.gz").items():
+        with pytest.raises(ValueError, match=rf"{p.name}(, line \d+)?: .*{match}"):
+            read_pos(p)
+    missing = tmp_path / "missing.pos"
+    with pytest.raises(FileNotFoundError, match="missing.pos") as err:
+        read_pos(missing)
+    assert isinstance(err.value, ValueError)  # also a ValueError, like every other bad file
+    with pytest.raises(ValueError, match="is a directory"):
+        read_pos(tmp_path)
+    with pytest.raises(TypeError, match="`path`"):
+        read_pos(3)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("column", "value", "match"),
+    [
+        (5, "9", r"Q = 9.0 is not an integer in \[0, 7\]"),
+        (6, "300", r"ns = 300.0 is not an integer in \[0, 255\]"),
+        (7, "1e300", "standard deviation 1e\\+300 is beyond"),
+        (10, "0.5", "the position covariance is not positive semidefinite"),
+        (21, "0.5", "the velocity covariance is not positive semidefinite"),
+        (3, "400.0", r"longitude 400.0 deg is outside \[-360, 360\]"),
+        (4, "-7000000", r"height -7000000.0 m is outside"),
+        (16, "1.7e308", r"velocity 1.7e\+308 m/s is beyond 100000 m/s"),
+        (4, "1_601.4", "field '1_601.4' is not a number"),
+        (4, "\uff11601", "field '.*' is not a number"),
+    ],
+)
+def test_pos_implausible_values_name_file_and_line(tmp_path, pos_lines, column, value, match):
+    lines = pos_lines[:6]
+    parts = lines[3].split()
+    parts[column] = value
+    lines[3] = " ".join(parts)
+    p = tmp_path / "odd.pos"
+    p.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    with pytest.raises(ValueError, match=rf"odd.pos, line 4: {match}"):
+        read_pos(p)
+
+
+def test_pos_ecef_in_km_and_geoid_undulation_range(tmp_path):
+    header = "%  GPST  x-ecef(m)  y-ecef(m)  z-ecef(m)  Q  ns  sdx(m)  sdy(m)  sdz(m)  sdxy(m)  " \
+        "sdyz(m)  sdzx(m)"
+    row = "2374 243258.499 -1283.6404 -4721.3855 4084.1120 1 22 0.02 0.03 0.04 0 0 0"
+    p = _write_pos(tmp_path, [row], header, name="km.pos")
+    with pytest.raises(ValueError, match=r"km.pos, line 3: the ECEF position is 63\d\d\.\d* m "
+                                         r"from the Earth's centre, .*in km\?"):
+        read_pos(p)
+    with pytest.raises(ValueError, match="`geoid_undulation_m` within"):
+        read_pos(data_path("gnss_1934_sf.pos.gz"), height="msl", geoid_undulation_m=-1700.0)
+
+
 # --------------------------------------------------------------------------------------
 # IMU logs
 
@@ -425,6 +510,143 @@ def test_drive_imu_bad_files_and_cut_ends(tmp_path, imu_lines):
         p = _write(tmp_path, name, lines)
         with pytest.raises(ValueError, match=re.escape(f"{name}, line {bad}:")):
             read_rtklibexplorer_imu(p)
+
+
+def _rates_file(tmp_path: Path, name: str, f=(0.1, -0.2, -9.8), w=(0.0, 0.01, 0.02), n=300,
+                dt=0.01, t_jump=None) -> Path:
+    t = 100.0 + dt * np.arange(n)
+    if t_jump is not None:
+        t[n // 2:] += t_jump
+    p = tmp_path / name
+    write_imu_csv(p, t, f_s=np.tile(f, (n, 1)), omega_s=np.tile(w, (n, 1)))
+    return p
+
+
+def test_imu_csv_with_a_utf8_byte_order_mark_is_read(tmp_path):
+    plain = _rates_file(tmp_path, "plain.csv")
+    marked = tmp_path / "marked.csv"
+    marked.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())
+    a, b = read_imu_csv(plain), read_imu_csv(marked)
+    np.testing.assert_array_equal(a.t, b.t)
+    np.testing.assert_array_equal(a.f_s, b.f_s)
+
+
+def test_imu_readers_refuse_damaged_missing_and_empty_files(tmp_path, imu_lines):
+    text = "\n".join(["t_s,fx_mps2,fy_mps2,fz_mps2,wx_radps,wy_radps,wz_radps"]
+                     + [f"{0.01 * i:.2f},0,0,-9.8,0,0,0.01" for i in range(50)]) + "\n"
+    for p, match in _damaged_files(tmp_path, text, ".csv.gz").items():
+        with pytest.raises(ValueError, match=rf"{p.name}(, line \d+)?: .*{match}"):
+            read_imu_csv(p)
+    drive = "\n".join(imu_lines[:60]) + "\n"
+    (tmp_path / "drive").mkdir()
+    for p, match in _damaged_files(tmp_path / "drive", drive, ".csv.gz").items():
+        with pytest.raises(ValueError, match=rf"{p.name}(, line \d+)?: .*{match}"):
+            read_rtklibexplorer_imu(p)
+    with pytest.raises(FileNotFoundError, match="nowhere.csv"):
+        read_imu_csv(tmp_path / "nowhere.csv")
+    with pytest.raises(ValueError, match="nowhere.csv"):
+        read_rtklibexplorer_imu(tmp_path / "nowhere.csv")
+    # a header and no rows (it used to raise IndexError), also after cut lines are dropped
+    p = _write(tmp_path, "header_only.csv", [text.splitlines()[0]])
+    with pytest.raises(ValueError, match="header_only.csv: the file has a header but no data rows"):
+        read_imu_csv(p)
+    p = _write(tmp_path, "cut_only.csv", [imu_lines[0], imu_lines[1][:20]])
+    with pytest.raises(ValueError, match=r"cut_only.csv: .*no data rows \(1 cut line dropped\)"):
+        read_rtklibexplorer_imu(p)
+    # a number Python's float() would take but a CSV number is not
+    p = _write(tmp_path, "underscore.csv", text.splitlines()[:5] + ["0.04,0,0,-9_8,0,0,0.01"])
+    with pytest.raises(ValueError, match="underscore.csv, line 6: a field of"):
+        read_imu_csv(p)
+    # times that are not seconds
+    ns = [text.splitlines()[0], "1736000000000000000,0,0,-9.8,0,0,0.01"]
+    with pytest.raises(ValueError, match=r"ns.csv, line 2: t_s = 1.736e\+18 is beyond.*in ms, us"):
+        read_imu_csv(_write(tmp_path, "ns.csv", ns))
+    # a week or time of week that is none
+    rows = imu_lines[:10]
+    bad_tow = [rows[0], *rows[1:5], rows[5].replace(",243261.", ",943261."), *rows[6:]]
+    with pytest.raises(ValueError, match=r"tow.csv, line 6: gps_tow_s 943261.\d+ is outside"):
+        read_rtklibexplorer_imu(_write(tmp_path, "tow.csv", bad_tow))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        (dict(f=(0.0, 0.0, -1.0)), r"mean \|f\| = 1 m/s\^2 .*accelerations in g\?"),
+        (dict(f=(0.0, 0.0, -980.0)), r"mean \|f\| = 980 m/s\^2 .*cm/s\^2 or mg\?"),
+        (dict(w=(0.0, 0.0, 90.0)), r"line 2: .*\|omega\| = 90 rad/s \(wz_radps = 90.0\).*deg/s\?"),
+    ],
+)
+def test_imu_csv_unit_check_names_file_and_columns(tmp_path, kwargs, match):
+    p = _rates_file(tmp_path, "units.csv", **kwargs)
+    with pytest.raises(ValueError, match=rf"units.csv, .*{match}.*check_units=False"):
+        read_imu_csv(p)
+    log = read_imu_csv(p, check_units=False)  # the override
+    assert log.n_samples == 300
+
+
+def test_imu_csv_unit_check_of_increments(tmp_path):
+    t = 0.01 * np.arange(1, 301)
+    f = np.tile([0.0, 0.0, -9.8], (300, 1))
+    w = np.tile([0.0, 0.0, 0.01], (300, 1))
+    for name, dv, dth, match in (
+        ("g.csv", f * 0.01 / 9.80665, w * 0.01, r"mean \|dv\|/dt = 0.999\d* m/s\^2 .*in g"),
+        ("rates.csv", f, w * 0.01, r"mean \|dv\|/dt = 980 m/s\^2 .*rates \(m/s\^2\) written"),
+        ("deg.csv", f * 0.01, np.degrees(w * 100 * 0.01), r"\|dtheta\|/dt = 57.3 rad/s"),
+    ):
+        p = tmp_path / name
+        write_imu_csv(p, t, dv_s=dv, dtheta_s=dth)
+        with pytest.raises(ValueError, match=rf"{name}, line.*{match}"):
+            read_imu_csv(p)
+        assert read_imu_csv(p, check_units=False).t.size == 300
+    # all-zero data (a fixture, free fall) are not refused
+    p = tmp_path / "zeros.csv"
+    write_imu_csv(p, t, dv_s=np.zeros((300, 3)), dtheta_s=np.zeros((300, 3)))
+    assert read_imu_csv(p).t.size == 300
+    with pytest.raises(TypeError, match="`check_units`"):
+        read_imu_csv(p, check_units="no")  # type: ignore[arg-type]
+
+
+def test_imu_csv_gap_policy(tmp_path):
+    p = _rates_file(tmp_path, "gap.csv", t_jump=30.0)
+    t_before = 100.0 + 0.01 * 149
+    with pytest.raises(
+        ValueError,
+        match=rf"gap.csv, line 152: a gap of 30.01 s in the samples, from t = {t_before:.6f} s "
+        r"\(line 151\) .*longer than 1 s \(the default max\(1 s, 50 x the median.*max_gap_s",
+    ):
+        read_imu_csv(p)
+    log = read_imu_csv(p, max_gap_s=np.inf)  # accepted, and counted
+    assert log.n_samples == 300 and log.hygiene.n_gaps == 1
+    assert log.hygiene.dt_max_s == pytest.approx(30.01)
+    assert read_imu_csv(p, max_gap_s=40.0).hygiene.n_gaps == 1
+    with pytest.raises(ValueError, match=r"longer than 10 s \(`max_gap_s`\)"):
+        read_imu_csv(p, max_gap_s=10.0)
+    # a 0.4 s gap at 100 Hz is under the default limit of 1 s: counted only
+    assert read_imu_csv(_rates_file(tmp_path, "short.csv", t_jump=0.39)).hygiene.n_gaps == 1
+    # at 1 Hz the default limit is 50 s
+    slow = _rates_file(tmp_path, "slow.csv", dt=1.0, n=20, t_jump=45.0)
+    assert read_imu_csv(slow).hygiene.n_gaps == 1
+    for bad in (0.0, -1.0, np.nan, "1"):
+        with pytest.raises((ValueError, TypeError), match="`max_gap_s`"):
+            read_imu_csv(p, max_gap_s=bad)
+
+
+def test_drive_imu_gap_and_unit_checks(tmp_path, imu_lines):
+    head, rows = imu_lines[0], imu_lines[1:200]
+    shifted = [r.split(",") for r in rows]
+    for r in shifted[100:]:
+        r[1] = f"{float(r[1]) + 5.0:.6f}"
+    p = _write(tmp_path, "drive_gap.csv", [head] + [",".join(r) for r in shifted])
+    with pytest.raises(ValueError, match=r"drive_gap.csv, line 102: a gap of 5.0\d* s"):
+        read_rtklibexplorer_imu(p)
+    assert read_rtklibexplorer_imu(p, max_gap_s=np.inf).hygiene.n_gaps == 1
+    in_g = [r.split(",") for r in rows]
+    for r in in_g:
+        r[2:5] = [f"{float(x) / 9.80665:.6f}" for x in r[2:5]]
+    p = _write(tmp_path, "drive_g.csv", [head] + [",".join(r) for r in in_g])
+    with pytest.raises(ValueError, match=r"drive_g.csv, lines 2-\d+: .*acc_x_mps2.*in g\?"):
+        read_rtklibexplorer_imu(p)
+    assert read_rtklibexplorer_imu(p, check_units=False).n_samples > 100
 
 
 # --------------------------------------------------------------------------------------

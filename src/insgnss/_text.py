@@ -112,8 +112,7 @@ def read_lines(
         except (OSError, zlib.error) as exc:
             raise ValueError(f"{name}: not a readable gzip file ({exc})") from None
     if raw.startswith(_UTF8_BOM):
-        raw = raw[len(_UTF8_BOM):]
-        text = _decode(name, raw, "utf-8")
+        text = _decode(name, raw[len(_UTF8_BOM):], encoding)
     elif raw[:2] in _UTF16_BOMS:
         text = _decode(name, raw, "utf-16")
     else:

@@ -114,7 +114,7 @@ def read_rinex_nav(path: PathLike) -> list[Ephemeris]:
         1980-01-06, blank orbit fields, or an implausible value: an
         eccentricity outside [0, 1), ``sqrtA`` outside [1000, 10000] m^1/2, an
         inclination outside [0, pi] rad or an angle beyond 2 pi rad (degrees?),
-        ``toe`` outside [0, 604800] s, a week, health or IODE that is not a
+        ``toe`` outside [0, 604800) s, a week, health or IODE that is not a
         non-negative integer. Naming the file: a file that is not text,
         broken gzip content.
     FileNotFoundError
@@ -184,7 +184,7 @@ def _nav_record(rec: list[str], name: str, lineno: int) -> Ephemeris:
     checks = (
         (8, "eccentricity", 0.0 <= e < 1.0, "outside [0, 1)"),
         (10, "sqrtA", 1.0e3 <= sqrtA <= 1.0e4, "outside [1000, 10000] m^1/2: not a GPS orbit"),
-        (11, "toe", 0.0 <= toe <= SECONDS_PER_WEEK, "outside [0, 604800] s"),
+        (11, "toe", 0.0 <= toe < SECONDS_PER_WEEK, "outside [0, 604800) s"),
         (15, "inclination i0", 0.0 <= i0 <= math.pi, "outside [0, pi] rad (in degrees?)"),
         (6, "M0", abs(M0) <= _TWO_PI, "beyond 2 pi rad (in degrees?)"),
         (13, "OMEGA0", abs(omega0) <= _TWO_PI, "beyond 2 pi rad (in degrees?)"),

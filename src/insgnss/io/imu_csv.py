@@ -20,6 +20,17 @@ time (:mod:`insgnss.gnss.time`) for ``t_s`` when the file is to be combined
 with GNSS data. :func:`write_imu_csv` writes 17 significant digits, so a round
 trip is exact.
 
+Checks
+------
+Both readers refuse, naming the file and line: values that do not look like SI
+units (``check_units=True``: the mean ``|f|`` over the first 2 s, or
+``|dv|/dt`` for increments, outside [0.2 g, 5 g] unless it is 0; an angular
+rate, or ``|dtheta|/dt``, beyond 30 rad/s) and gaps longer than ``max_gap_s``
+(default ``max(1 s, 50 x the median interval)``; ``np.inf`` accepts and only
+counts them in ``hygiene.n_gaps``). A file that is not text, broken gzip
+content, or a header without rows is refused naming the file; a UTF-8
+byte-order mark is accepted.
+
 Frames: ``s`` are the raw sensor axes of an IMU; :class:`insgnss.mounting.Mounting`
 turns them into the body axes ``b`` (= the ``p`` frame of the rest of the library).
 """
@@ -268,6 +279,10 @@ def _check_policy(
     return tol, gap, limit
 
 
+# Times of the IMU CSV format [s]: beyond this magnitude (3000 years), not seconds.
+_T_MAX = 1.0e11
+
+
 # Gaps: an interval longer than max(_MIN_GAP_S, _GAP_MEDIANS * median) raises by default.
 _MIN_GAP_S = 1.0
 _GAP_MEDIANS = 50.0
@@ -472,8 +487,9 @@ def read_imu_csv(
     ------
     ValueError
         Naming the file and line: an unknown, missing or repeated column, a
-        truncated line, a value that is not a finite number, a time that does
-        not increase strictly, a gap longer than ``max_gap_s``, values that
+        truncated line, a value that is not a finite number, a time beyond
+        1e11 s in magnitude (not seconds), a time that does not increase
+        strictly, a gap longer than ``max_gap_s``, values that
         fail the unit check. Naming the file: a file that is not text (a NUL
         byte, bytes that are not UTF-8), broken gzip content, a header with no
         data rows.
@@ -524,6 +540,13 @@ def read_imu_csv(
             raise line_error(name, i + 1, "comment lines are allowed only before the header")
     data, linenos, _ = _parse_csv_rows(name, lines, h + 1, len(cols), cut_ends=False)
     t = data[:, cols.index("t_s")]
+    if np.any(np.abs(t) > _T_MAX):
+        r = int(np.argmax(np.abs(t) > _T_MAX))
+        raise line_error(
+            name, int(linenos[r]),
+            f"t_s = {float(t[r])!r} is beyond {_T_MAX:g} s in magnitude (3000 years; "
+            "times in ms, us or ns?)",
+        )
     vals = np.column_stack([data[:, cols.index(c)] for c in want]).reshape(-1, 6)
     keep, hyg = _clean_imu(
         name, t, vals, linenos, n_rows=len(t), n_cut=0, repeated=repeated,

@@ -303,6 +303,8 @@ _NS_MAX = 255  # RTKLIB stores ns in an unsigned char
 _SD_MAX = 1.0e7  # standard deviations [m] or [m/s] (their squares stay finite)
 _H_MIN, _H_MAX = -1.0e5, 1.0e8  # heights [m]: 100 km below the ellipsoid .. far beyond GEO
 _R_MIN, _R_MAX = 6.25e6, 1.0e8  # ECEF distance from the centre [m], the same span
+_V_MAX = 1.0e5  # velocity components [m/s], 9 x the Earth's escape velocity
+_PSD_TOL = 0.05  # an eigenvalue of a covariance may be this much below 0 (x the largest)
 
 
 def read_pos(
@@ -341,14 +343,16 @@ def read_pos(
     ValueError
         Naming the file and line: a header that is not a ``.pos`` column header,
         an unknown or missing column, a line with too few or too many fields, a
-        value that is not a number, a negative standard deviation, a value
-        outside its plausible range (Q not in 0..7, ns not in 0..255, a standard
+        value that is not a number, a negative standard deviation, a covariance
+        that is not positive semidefinite (an eigenvalue below -5 % of the
+        largest: more than the rounding of the written digits), a value outside
+        its plausible range (Q not in 0..7, ns not in 0..255, a standard
         deviation beyond 1e7, latitude beyond +-90 deg, longitude beyond +-360
         deg, a height outside [-1e5, 1e8] m, an ECEF position outside
-        [6.25e6, 1e8] m from the centre), a time stamp that does not increase,
-        or a height option that contradicts the file. Naming the file: a file
-        that is not text (a NUL byte, bytes that are not UTF-8), broken gzip
-        content, a header without epochs.
+        [6.25e6, 1e8] m from the centre, a velocity beyond 1e5 m/s), a time
+        stamp that does not increase, or a height option that contradicts the
+        file. Naming the file: a file that is not text (a NUL byte, bytes that
+        are not UTF-8), broken gzip content, a header without epochs.
     FileNotFoundError
         The file does not exist; the exception is also a ``ValueError``.
 
@@ -509,7 +513,7 @@ def read_pos(
             C = C_ne(lat, lon)
         except ValueError as exc:  # a check of the earth model the bounds above let through
             raise ValueError(f"{name}: {exc}") from None
-        cov_n = _NEU_TO_NED @ _signed_cov(_stack(col, "s")) @ _NEU_TO_NED
+        cov_n = _NEU_TO_NED @ _file_cov(name, linenos, col, "s") @ _NEU_TO_NED
         cov_e = C @ cov_n @ np.swapaxes(C, -1, -2)
     else:
         if height != "auto" or n_und != 0.0:
@@ -519,7 +523,8 @@ def read_pos(
             )
         datum = "none"
         r_e = pos
-        dist = np.linalg.norm(r_e, axis=1)
+        with np.errstate(over="ignore"):  # a corrupted 1e300 is refused just below
+            dist = np.linalg.norm(r_e, axis=1)
         outside = ~((dist >= _R_MIN) & (dist <= _R_MAX))
         if np.any(outside):
             k = int(np.argmax(outside))
@@ -533,12 +538,20 @@ def read_pos(
             C = C_ne(lat, lon)
         except ValueError as exc:  # a check of the earth model the bounds above let through
             raise ValueError(f"{name}: {exc}") from None
-        cov_e = _signed_cov(_stack(col, "s"))
+        cov_e = _file_cov(name, linenos, col, "s")
         cov_n = np.swapaxes(C, -1, -2) @ cov_e @ C
 
     v_n = v_e = cov_v_n = cov_v_e = None
     if "v0" in col:
         v = np.column_stack([col["v0"], col["v1"], col["v2"]])
+        fast = np.any(np.abs(v) > _V_MAX, axis=1)
+        if np.any(fast):
+            k = int(np.argmax(fast))
+            bad = float(v[k][np.argmax(np.abs(v[k]))])
+            raise line_error(
+                name, linenos[k],
+                f"velocity {bad!r} m/s is beyond {_V_MAX:g} m/s in magnitude (a corrupted line?)",
+            )
         if variant == "geodetic":
             v_n = v @ _NEU_TO_NED
             v_e = np.einsum("nij,nj->ni", C, v_n)
@@ -546,7 +559,7 @@ def read_pos(
             v_e = v
             v_n = np.einsum("nji,nj->ni", C, v_e)
         if "w0" in col:
-            cv = _signed_cov(_stack(col, "w"))
+            cv = _file_cov(name, linenos, col, "w")
             if variant == "geodetic":
                 cov_v_n = _NEU_TO_NED @ cv @ _NEU_TO_NED
                 cov_v_e = C @ cov_v_n @ np.swapaxes(C, -1, -2)
@@ -582,6 +595,29 @@ def read_pos(
         geoid_undulation_m=n_und if datum == "msl" else 0.0,
         source=name,
     )
+
+
+def _file_cov(
+    name: str, linenos: list[int], col: dict[str, NDArray], prefix: str
+) -> NDArray[np.float64]:
+    """The covariances of the ``s`` (position) or ``w`` (velocity) columns, in the file's axes.
+
+    Refuses a matrix that is not positive semidefinite beyond the rounding of the
+    written digits: an eigenvalue below ``-_PSD_TOL`` times the largest.
+    """
+    cov = _signed_cov(_stack(col, prefix))
+    eig = np.linalg.eigvalsh(cov)
+    bad = eig[:, 0] < -_PSD_TOL * np.maximum(eig[:, -1], 0.0)
+    if np.any(bad):
+        k = int(np.argmax(bad))
+        what = "position" if prefix == "s" else "velocity"
+        raise line_error(
+            name, linenos[k],
+            f"the {what} covariance is not positive semidefinite (eigenvalues "
+            f"{', '.join(f'{float(x):.3g}' for x in eig[k])}): its off-diagonal roots "
+            "are larger than its standard deviations allow",
+        )
+    return cov
 
 
 def _stack(col: dict[str, NDArray], prefix: str) -> NDArray[np.float64]:
