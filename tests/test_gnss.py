@@ -758,6 +758,7 @@ def test_read_rinex_nav_bad_records_and_files(tmp_path: Path) -> None:
         "nine.rnx": (good + "      .100000000000E+01\n", 3, "has 9 lines, expected 8"),
         "seven.rnx": ("\n".join(good.splitlines()[:-1]) + "\n", 3, "has 7 lines, expected 8"),
         "blank.rnx": (good.replace("\n     -.653", "\n\n     -.653"), 3, "has 2 lines"),
+        "tab.rnx": (good + "\tG05 2024\n", 11, "expected the start of a navigation record"),
     }
     for name, (text, line, match) in cases.items():
         p = tmp_path / name

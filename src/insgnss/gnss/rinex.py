@@ -130,8 +130,11 @@ def read_rinex_nav(path: PathLike) -> list[Ephemeris]:
         if not line.strip():
             k += 1
             continue
-        if line[0] == " ":
-            raise line_error(name, k + 1, "expected the start of a navigation record")
+        if not (line[0].isascii() and line[0].isupper()):
+            raise line_error(
+                name, k + 1,
+                "expected the start of a navigation record (a system letter such as 'G')",
+            )
         # a record is its first line plus the continuation lines that start with blanks
         end = k + 1
         while end < len(lines) and lines[end][:1] == " " and lines[end].strip():
