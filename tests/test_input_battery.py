@@ -789,13 +789,13 @@ RNX_OBS = (
     "G    3 C1C D1C S1C                                          SYS / # / OBS TYPES\n"
     "                                                            END OF HEADER\n"
     "> 2024 01 01 00 00 10.0000000  0  1\n"
-    "G01  20000000.000 8         100.000 8          45.000\n"
+    "G01  20000000.000 8       100.000 8        45.000\n"
     "> 2024 01 01 00 00 05.0000000  0  1\n"
-    "G01  20000100.000 8         100.000 8          45.000\n"
+    "G01  20000100.000 8       100.000 8        45.000\n"
 )
 
 
-@case("rinex obs: epochs going back", r"back\.obs")
+@case("rinex obs: epochs going back", r"back\.obs.*line 7")
 def _(tmp: Path) -> object:
     return read_rinex_obs(_write(tmp, "back.obs", RNX_OBS))
 
@@ -806,7 +806,7 @@ def _(tmp: Path) -> object:
     return read_rinex_obs(_write(tmp, "ok.obs", text), pseudorange_code="C2W")
 
 
-@case("rinex obs: garbage satellite field", r"sat\.obs")
+@case("rinex obs: garbage satellite field", r"sat\.obs.*line 8")
 def _(tmp: Path) -> object:
     text = RNX_OBS.replace("05.0000000", "15.0000000").replace("G01  20000100", "Gx1  20000100")
     return read_rinex_obs(_write(tmp, "sat.obs", text))
