@@ -107,3 +107,38 @@ def test_a_receiver_reset_is_followed_and_left_by_its_documented_policy():
         k = (t_ep >= lo) & (t_ep <= hi)
         e = np.array([np.interp(t_ep[k], err.t, err.pos_err_n[:, i]) for i in range(3)]).T
         assert np.all(np.abs(e) < 3.0 * sig[k, :3]), (lo, hi)
+
+
+def test_a_receiver_clock_jump_in_the_pseudoranges_is_recovered():
+    """Tightly coupled simulated drive; from 100 s on every pseudorange is 300 m
+    (1 us of receiver clock) longer. The first two are rejected, the third agrees with
+    them and is recovered by inflating the navigation and clock blocks, and the clock
+    state takes the jump: the position RMS after 110 s is no more than 25 % above the
+    clean run's (measured: 0.31 m against 0.35 m clean), and the clock bias ends
+    within 1 m of the jumped truth (clean: 0.32 m off; 1 m is about 3 of its sigma)."""
+    import dataclasses
+
+    from insgnss.analysis.report import navigation_errors
+    from insgnss.gnss.spp import single_point
+    from insgnss.gnss.tight import build_measurements, tight_filter
+    from insgnss.imu import INDUSTRIAL
+    from insgnss.sim.scenarios import drive_scenario
+
+    ts = drive_scenario(180.0, INDUSTRIAL, imu_rate_hz=50.0, rng=5)
+    sc = ts.scenario
+    sol = single_point(ts.obs, ts.ephemerides)
+    tm = build_measurements(ts.obs, ts.ephemerides, sol.r_e, lever_arm_p=ts.sim.lever_arm_p)
+    clean = tm.flat(1)
+    jumped = [dataclasses.replace(m, rho_m=m.rho_m + 300.0)
+              if m.kind == "pseudorange" and m.t >= 100.0 else m for m in clean]
+    rms = {}
+    for label, meas in (("clean", clean), ("jump", jumped)):
+        res = tight_filter(sc.truth0, INDUSTRIAL, tm.by_epoch[0]).run(
+            sc.t, sc.dtheta_p, sc.dv_p, meas)
+        err = navigation_errors(res, sc.truth)
+        rms[label] = np.sqrt(np.mean(err.pos_err_n[err.t > 110.0] ** 2))
+    rec = res.innovations["pseudorange"]
+    assert list(rec.action[rec.t >= 100.0][:4]) == ["reject", "reject", "recover", "update"]
+    assert res.health.kinds["pseudorange"].rejected == 2
+    assert rms["jump"] < 1.25 * rms["clean"]
+    assert abs(res.aux["clk"][-1, 0] - (ts.sim.clock_bias_m[-1] + 300.0)) < 1.0
