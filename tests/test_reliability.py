@@ -115,7 +115,7 @@ def test_a_receiver_clock_jump_in_the_pseudoranges_is_recovered():
     them and is recovered by inflating the navigation and clock blocks, and the clock
     state takes the jump: the position RMS after 110 s is no more than 25 % above the
     clean run's (measured: 0.31 m against 0.35 m clean), and the clock bias ends
-    within 1 m of the jumped truth (clean: 0.32 m off; 1 m is about 3 of its sigma)."""
+    within 1 m of the jumped truth (clean: 0.32 m off; its sigma at the end is 0.48 m)."""
     import dataclasses
 
     from insgnss.analysis.report import navigation_errors
