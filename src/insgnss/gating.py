@@ -161,8 +161,10 @@ class Gate:
     >>> round(gate.threshold("gnss_pos", 3), 2)
     11.34
     >>> e = np.array([40.0, 0.0, 0.0])  # whitened innovation of a 40-sigma offset
-    >>> [gate.decide("gnss_pos", 1600.0, e) for _ in range(3)][0]
+    >>> gate.decide("gnss_pos", 1600.0, e)  # beyond the outlier bound, nothing before it
     'reject'
+    >>> gate.decide("gnss_pos", 20.0, e)  # between the gate and the outlier bound
+    'fade'
     """
 
     def __init__(
