@@ -14,7 +14,7 @@ from _mc import OUTAGE, consistency, is_consistent, one_run
 from insgnss import earth, ekf
 from insgnss.attitude import dcm_to_rotvec
 from insgnss.errors import NAV15, NAV21
-from insgnss.gating import DEFAULT_GATES, Gate, GateWarning, fading_scale
+from insgnss.gating import DEFAULT_GATES, Gate, GateWarning, fading_scale, known_kinds
 from insgnss.imu import CONSUMER_MEMS, TACTICAL
 from insgnss.measurements import (
     GnssPosition,
@@ -542,3 +542,19 @@ def test_the_filter_asks_the_measurement_whether_it_is_at_rest():
         out[cls] = ekf.ErrorStateEKF(nav0, cfg).run(t, dth, dv, zupts, record_interval_s=0.0)
     np.testing.assert_array_equal(out[Standstill].sigma, out[ZeroVelocity].sigma)
     assert np.abs(out[PlainVelocity].sigma - out[ZeroVelocity].sigma).max() > 0.0
+
+
+def test_known_kinds_are_the_subclasses_and_the_gated_defaults():
+    """A kind becomes known when its Measurement subclass is defined; the default
+    gates' kinds are known before gnss.tight is imported; 'measurement' is not a kind."""
+
+    @dataclasses.dataclass(frozen=True)
+    class Odometer(ZeroVelocity):
+        kind = "odometer_test_kind"
+
+    kinds = known_kinds()
+    assert "odometer_test_kind" in kinds and set(DEFAULT_GATES) <= kinds
+    assert "measurement" not in kinds
+    ekf.FilterConfig(IMU, gates={"odometer_test_kind": 0.99})  # accepted once defined
+    with pytest.raises(ValueError, match="odometer_tset"):
+        ekf.FilterConfig(IMU, gates={"odometer_tset": 0.99})

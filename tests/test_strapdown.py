@@ -270,3 +270,15 @@ def test_check_increments_through_the_public_functions():
     with pytest.raises(ValueError, match=r"`omega_ip_p`.*degrees per second"):
         strapdown.increments_from_rates(T_END, np.degrees(w) + [0.0, 0.0, 40.0], f)
     strapdown.increments_from_rates(T_END, w, f / G0, check_units=False)
+
+
+def test_check_mean_specific_force_bounds():
+    """[0.2 g, 5 g] with g = 9.80665 m/s^2: 1.961 and 49.03 m/s^2; 0 passes (free fall);
+    the message names the argument passed and its unit hint."""
+    g0 = 9.80665
+    for ok in (0.0, 0.2 * g0 * (1 + 1e-9), g0, 5.0 * g0 * (1 - 1e-9)):
+        strapdown.check_mean_specific_force(ok, 2.0, "dv_p")
+    with pytest.raises(ValueError, match=r"`dv_p`.*velocity increments in g"):
+        strapdown.check_mean_specific_force(0.2 * g0 * (1 - 1e-6), 2.0, "dv_p")
+    with pytest.raises(ValueError, match=r"`f_p` in m/s\^2.*accelerations in g"):
+        strapdown.check_mean_specific_force(5.0 * g0 * (1 + 1e-6), 2.0, "f_p", rates=True)

@@ -57,17 +57,17 @@ from .errors import (
     transition_unchecked,
     with_turn_on,
 )
-from .gating import DEFAULT_GATES, Gate, fading_scale
+from .gating import DEFAULT_GATES, Gate, fading_scale, known_kinds
 from .imu import ImuSpec
 from .measurements import TIME_TOLERANCE_S, Measurement, correct_state
 from .results import FilterResult, UpdateResult
 from .strapdown import (
-    REST_FORCE_RANGE_MPS2,
     UNIT_CHECK_WINDOW_S,
     GravityFn,
     NavSeries,
     NavState,
     check_increments,
+    check_mean_specific_force,
     integrate_unchecked,
     resolve_gravitation,
 )
@@ -275,7 +275,7 @@ class FilterConfig:
             raise ValueError(
                 f"Expected `gate_max_inflation` > 1, got {self.gate_max_inflation!r}"
             )
-        known = _measurement_kinds()
+        known = known_kinds()
         unknown = sorted(k for k in self.gates if k not in known)
         if unknown:
             raise ValueError(
@@ -294,18 +294,6 @@ class FilterConfig:
         return Gate(self.gates, outlier_tail=self.gate_outlier_tail,
                     recover_after=self.gate_recover_after, persistence=self.gate_persistence,
                     warn_each=self.warn_on_reject)
-
-
-def _measurement_kinds() -> set[str]:
-    """Every kind a Measurement subclass defined so far declares, and the gated defaults."""
-    kinds = set(DEFAULT_GATES)
-    todo: list[type] = [Measurement]
-    while todo:
-        cls = todo.pop()
-        kinds.add(getattr(cls, "kind", ""))
-        todo.extend(cls.__subclasses__())
-    kinds.discard("measurement")
-    return kinds
 
 
 def initial_covariance(nav: NavState, config: FilterConfig) -> NDArray[np.float64]:
@@ -652,15 +640,7 @@ class ErrorStateEKF:
         if dt_sum < UNIT_CHECK_WINDOW_S:
             return
         self._units_probe = None
-        mean = dv_sum / dt_sum
-        lo, hi = REST_FORCE_RANGE_MPS2
-        if mean > 0.0 and not lo <= mean <= hi:
-            raise ValueError(
-                f"Expected `dv_p` in m/s (increments over each interval): the mean specific "
-                f"force of the first {dt_sum:.4g} s given to predict is {mean:.4g} m/s^2, "
-                f"outside [{lo:.4g}, {hi:.4g}] m/s^2 (0.2 g to 5 g): velocity increments in "
-                "g, or rates passed as increments? For exotic data pass check_units=False"
-            )
+        check_mean_specific_force(dv_sum / dt_sum, dt_sum, "dv_p")
 
     def predict_unchecked(self, t: NDArray, dtheta_p: NDArray, dv_p: NDArray) -> NavSeries:
         """:meth:`predict` without its input checks (for data validated once, as by :meth:`run`).

@@ -42,6 +42,7 @@ from numpy.typing import NDArray
 from scipy.stats import chi2
 
 from ._validate import NumericalWarning
+from .measurements import Measurement
 
 __all__ = [
     "DEFAULT_GATES",
@@ -50,6 +51,7 @@ __all__ = [
     "KindHealth",
     "Gate",
     "fading_scale",
+    "known_kinds",
     "WARN_RUN",
     "WARN_WINDOW",
     "WARN_RATE",
@@ -324,6 +326,25 @@ class Gate:
                     GateWarning,
                     stacklevel=3,
                 )
+
+
+def known_kinds() -> set[str]:
+    """The measurement kinds there are: of every Measurement subclass defined so far,
+    and those of :data:`DEFAULT_GATES` (whose classes may not be imported yet).
+
+    Examples
+    --------
+    >>> {"gnss_pos", "zupt", "pseudorange"} <= known_kinds()
+    True
+    """
+    kinds = set(DEFAULT_GATES)
+    todo: list[type] = [Measurement]
+    while todo:
+        cls = todo.pop()
+        kinds.add(getattr(cls, "kind", ""))
+        todo.extend(cls.__subclasses__())
+    kinds.discard("measurement")
+    return kinds
 
 
 def fading_scale(

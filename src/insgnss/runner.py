@@ -28,7 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._validate import as_array, increasing_times, positive
 from .errors import StateLayout
-from .gating import Gate
+from .gating import Gate, known_kinds
 from .measurements import TIME_TOLERANCE_S, Measurement, correct_state
 from .results import FilterResult, Health, InnovationRecord, SmootherRecords, UpdateResult
 from .strapdown import NavSeries, NavState, check_increments
@@ -436,8 +436,7 @@ def run(
     windows = _windows(outages)
     if isinstance(outage_kinds, str):
         raise TypeError(f"Expected `outage_kinds` to be a sequence of kinds, got {outage_kinds!r}")
-    known = {m.kind for m in meas} | {"gnss_pos", "gnss_vel", "known_point", "pseudorange",
-                                       "range_rate"}
+    known = known_kinds() | {m.kind for m in meas}
     unknown = sorted(set(outage_kinds) - known)
     if unknown:
         raise ValueError(

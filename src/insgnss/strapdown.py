@@ -371,20 +371,9 @@ def _check_plausible(
     m = max(1, int(np.searchsorted(t, t_first + UNIT_CHECK_WINDOW_S, side="right")))
     m = min(m, len(f))
     mean = float(np.mean(f[:m]))
-    lo, hi = REST_FORCE_RANGE_MPS2
     seconds = float(t[m - 1] - t_first)
-    if mean > 0.0 and not lo <= mean <= hi and seconds >= UNIT_CHECK_MIN_SPAN_S:
-        cause = (
-            "accelerations in g, or increments passed as rates?" if rates
-            else "velocity increments in g, or rates passed as increments?"
-        )
-        raise ValueError(
-            f"Expected `{n_f}` in {'m/s^2' if rates else 'm/s (increments over each interval)'}: "
-            f"the mean {what_f} over the first {seconds:.4g} s is {mean:.4g} m/s^2, outside "
-            f"[{lo:.4g}, {hi:.4g}] m/s^2 (0.2 g to 5 g; the specific force at rest is about "
-            f"9.8 m/s^2): {cause} For exotic data (free fall, a centrifuge) pass "
-            "check_units=False"
-        )
+    if seconds >= UNIT_CHECK_MIN_SPAN_S:
+        check_mean_specific_force(mean, seconds, n_f, rates=rates)
     # (c) the angular rate
     k = _first_above(w, max_rate_radps)
     if k is not None:
@@ -397,6 +386,50 @@ def _check_plausible(
             f"{max_rate_radps:.4g} rad/s, got {w[k]:.4g} rad/s {_at(names, t, k)}: {cause} "
             "For a faster rotation pass max_rate_radps (or check_units=False)"
         )
+
+
+def check_mean_specific_force(mean_mps2: float, seconds: float, name: str, *,
+                              rates: bool = False) -> None:
+    """Raise ``ValueError`` when a mean specific force is not that of a vehicle.
+
+    The one home of check (b) of :func:`check_increments` (also used by
+    :meth:`insgnss.ekf.ErrorStateEKF.predict` on a stream's first seconds).
+
+    Parameters
+    ----------
+    mean_mps2 : float
+        Mean ``|f|`` [m/s^2] over the first ``seconds`` of the data; 0 passes
+        (free fall, the zero data of unit tests).
+    seconds : float
+        The span it was averaged over [s] (for the message).
+    name : str
+        The argument the user passed (``dv_p``, ``f_p``, ...).
+    rates : bool
+        The data are rates (``f``), not increments (``dv``).
+
+    Examples
+    --------
+    >>> check_mean_specific_force(9.81, 2.0, "dv_p")  # at rest: passes
+    >>> check_mean_specific_force(1.0, 2.0, "dv_p")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    ValueError: Expected `dv_p` in m/s ... is 1 m/s^2, outside [1.961, 49.03] m/s^2 ...
+    """
+    lo, hi = REST_FORCE_RANGE_MPS2
+    if mean_mps2 == 0.0 or lo <= mean_mps2 <= hi:
+        return
+    what = f"specific force |{name}|" if rates else f"specific force |{name}|/dt"
+    cause = (
+        "accelerations in g, or increments passed as rates?" if rates
+        else "velocity increments in g, or rates passed as increments?"
+    )
+    raise ValueError(
+        f"Expected `{name}` in {'m/s^2' if rates else 'm/s (increments over each interval)'}: "
+        f"the mean {what} over the first {seconds:.4g} s is {mean_mps2:.4g} m/s^2, outside "
+        f"[{lo:.4g}, {hi:.4g}] m/s^2 (0.2 g to 5 g; the specific force at rest is about "
+        f"9.8 m/s^2): {cause} For exotic data (free fall, a centrifuge) pass "
+        "check_units=False"
+    )
 
 
 def check_increments(
