@@ -348,6 +348,117 @@ def test_iono_free_reaches_the_target_with_carrier_smoothing(stations, station) 
     assert -3.0 < mean[2] < -1.8
 
 
+def _rtklib_sigma(sol: PointSolutions, ionosphere: str) -> np.ndarray:
+    """RTKLIB 2.4.2 p13's pseudorange variance (src/pntpos.c, rescode/varerr), per element [m].
+
+    ``100^2 (0.003^2 + 0.003^2 / sin E)`` (the default error ratio and factors; the
+    b term over sin E, not sin^2 E, as that source has it), times 3^2 for the
+    iono-free combination; plus the broadcast URA variance (``var_uraeph``: every SV
+    accuracy in these files is 0-2 m, URA index 0, 2.4 m), the code-bias term
+    ``ERR_CBIAS^2 = 0.3^2``, the Saastamoinen term ``(0.3 / (sin E + 0.1))^2`` and,
+    with the broadcast ionosphere, ``(0.5 I)^2``.
+    """
+    s = np.sin(sol.elevation)
+    var = 100.0**2 * (0.003**2 + 0.003**2 / s) * (9.0 if ionosphere == "iono-free" else 1.0)
+    var = var + 2.4**2 + 0.3**2 + (0.3 / (s + 0.1)) ** 2
+    if ionosphere == "klobuchar":
+        var = var + (0.5 * sol.iono_delay_m) ** 2
+    return np.sqrt(var)
+
+
+@pytest.mark.parametrize("ionosphere", ["klobuchar", "iono-free"])
+def test_rtklib_models_reproduce_rtklib_at_0759(stations, ionosphere) -> None:
+    """With RTKLIB's own models the solution gives RTKLIB's figures of the data README.
+
+    RTKLIB 2.4.2 p13 (src/pntpos.c, rtkcmn.c tropmodel): Saastamoinen at 70 %
+    humidity mapped with 1 / cos z, its variance model above, no RAIM; the rest
+    (orbit, clock, relativistic term, T_GD, Klobuchar, iono-free combination with
+    C1 for P1 and no code-bias product, Sagnac, receiver time tags, 10 deg mask)
+    is the library's own. The README's figures have two decimals: 0.005 m of
+    rounding, 0.015 m allowed. Measured: -0.24 / -0.08 / +0.58, 0.523, 1.204 m
+    (Klobuchar) and -0.05 / -0.40 / -2.17, 1.079, 3.048 m (iono-free).
+    """
+    st = stations["0759"]
+    obs = from_rinex(st.obs, sigma_pr_m=0.5)
+    kw = dict(ionosphere=ionosphere, klobuchar=st.klobuchar, troposphere="saastamoinen",
+              tropo_mapping="cosecant", relative_humidity=0.7, elevation_mask_deg=10.0)
+    sol = single_point(obs, st.ephemerides, weighting="elevation", **kw)
+    gain = float(np.hypot(IONO_FREE_GAIN_L1, IONO_FREE_GAIN_L2)) if ionosphere == "iono-free" \
+        else 1.0
+    cols = np.isin(obs.prn, sol.prn)
+    for _ in range(3):  # the weights at the elevations and delays of the last solution
+        sig = obs.sigma_pr_m.copy()
+        sig[:, cols] = np.where(np.isfinite(sol.elevation), _rtklib_sigma(sol, ionosphere),
+                                1.0) / gain  # "given" weights take the gain again
+        sol = single_point(dataclasses.replace(obs, sigma_pr_m=sig), st.ephemerides,
+                           weighting="given", **kw)
+    assert sol.settings["relative_humidity"] == "0.7"
+    mean, h, d3 = _scores(sol, st)
+    ref = {"klobuchar": (-0.24, -0.08, 0.59, 0.52, 1.21),
+           "iono-free": (-0.05, -0.40, -2.17, 1.08, 3.05)}[ionosphere]  # data README
+    np.testing.assert_allclose([*mean, h, d3], ref, atol=0.015)
+
+
+def _mean_residuals_at_truth(st: Station, ionosphere: str) -> dict[int, float]:
+    """Each satellite's mean pseudorange residual at the header position over the hour [m].
+
+    The clock is the weighted mean of each epoch's residuals, so only what differs
+    between satellites stays (orbit, clock, code biases, unmodelled delays).
+    """
+    obs = from_rinex(st.obs, sigma_pr_m=0.5)
+    r = np.broadcast_to(st.reference_r_e, (len(obs), 3))
+    sol = single_point(obs, st.ephemerides, ionosphere=ionosphere, klobuchar=st.klobuchar,
+                       troposphere="saastamoinen", elevation_mask_deg=10.0,
+                       weighting="elevation", r0_e=st.reference_r_e)
+    cols = np.isin(obs.prn, sol.prn)
+    geo = signal_geometry(r, obs.tow - sol.clock_bias_m / C_LIGHT, st.ephemerides, sol.prn,
+                          apply_tgd=ionosphere != "iono-free")
+    iono, tropo = pseudorange_corrections(
+        r, geo, ionosphere="klobuchar" if ionosphere == "klobuchar" else "none",
+        klobuchar=st.klobuchar, troposphere="saastamoinen")
+    pr = obs.pseudorange_m[:, cols]
+    if ionosphere == "iono-free":
+        assert obs.pseudorange_l2_m is not None
+        pr = iono_free(pr, obs.pseudorange_l2_m[:, cols])
+    v = pr - pseudorange_model(r, np.zeros(len(obs)), geo) - iono - tropo
+    w = np.where(sol.used, 1.0 / np.where(sol.used, sol.sigma_pr_m, 1.0) ** 2, 0.0)
+    v = v - (np.nan_to_num(v) * w).sum(axis=1, keepdims=True) / w.sum(axis=1, keepdims=True)
+    return {int(p): float(v[sol.used[:, j], j].mean()) for j, p in enumerate(sol.prn)
+            if sol.used[:, j].any()}
+
+
+def test_iono_free_error_is_the_satellites_and_common_to_both_stations(stations) -> None:
+    """Why raw-code iono-free misses 3.0 m: per-satellite biases that both stations see.
+
+    Each satellite's mean iono-free residual at the known position is the same at the
+    two stations (3.3 km apart: orbit, clock and the satellites' P1-C1 code bias,
+    which the combination takes 2.55 times since these receivers give C1, not P1;
+    station multipath would differ): RMS 0.79 m at 0759, correlation 0.93 with 3040
+    (0.997 on L1). Taking the other station's means out of the L1 pseudoranges (what
+    a code-bias product or a reference station would do) brings the iono-free 3-D
+    RMS from 3.38 / 3.22 m to 1.66 / 1.59 m (measured).
+    """
+    means = {name: _mean_residuals_at_truth(stations[name], "iono-free")
+             for name in GEONET_STATIONS}
+    common = sorted(set(means["0759"]) & set(means["3040"]))
+    a = np.array([means["0759"][p] for p in common])
+    b = np.array([means["3040"][p] for p in common])
+    assert len(common) >= 8
+    assert np.sqrt(np.mean(a**2)) > 0.5  # biases of decimetres to a metre
+    assert np.corrcoef(a, b)[0, 1] > 0.85  # measured 0.93
+    for name, other in (("0759", "3040"), ("3040", "0759")):
+        st = stations[name]
+        obs = from_rinex(st.obs, sigma_pr_m=0.5)
+        bias = np.array([means[other].get(int(p), 0.0) for p in obs.prn])
+        fixed = dataclasses.replace(obs, pseudorange_m=obs.pseudorange_m - bias
+                                    / IONO_FREE_GAIN_L1)  # the combination's gain on L1
+        sol = single_point(fixed, st.ephemerides, klobuchar=st.klobuchar,
+                           elevation_mask_deg=10.0, weighting="elevation", raim=True, **IFREE)
+        raw = _scores(_spp(st, **IFREE), st)[2]
+        d3 = _scores(sol, st)[2]
+        assert raw > 3.0 and d3 < 0.6 * raw  # measured 3.38 -> 1.66 m, 3.22 -> 1.59 m
+
+
 @pytest.mark.parametrize("station", GEONET_STATIONS)
 def test_each_correction_is_pinned_by_the_vertical_error(stations, station) -> None:
     """No corrections: about -14.5 m down (the solution is high); each model removes its part."""

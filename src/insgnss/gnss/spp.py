@@ -202,6 +202,7 @@ class _Setup:
     klobuchar: Klobuchar | None
     troposphere: str
     mapping: TropoMapping
+    humidity: float
     mask_rad: float
     weighting: str
     receiver_time: bool
@@ -270,7 +271,8 @@ def _position(s: _Setup, tow: NDArray, pr: NDArray, have: NDArray, sig0: NDArray
         geo = signal_geometry(r_geo, t_rx, s.table, s.prn, elevation_mask_deg=-90.0,
                               apply_tgd=s.apply_tgd)
         el = geo.elevation
-        iono, tropo = _delays(r_geo, geo, s.ionosphere, s.klobuchar, s.troposphere, s.mapping)
+        iono, tropo = _delays(r_geo, geo, s.ionosphere, s.klobuchar, s.troposphere, s.mapping,
+                              s.humidity)
         used = have & (el >= s.mask_rad)
         sigma = np.where(used, _sigma(s, sig0, el, cn0), np.nan)
         w = np.where(used, 1.0 / np.where(used, sigma, 1.0) ** 2, 0.0)
@@ -292,7 +294,8 @@ def _position(s: _Setup, tow: NDArray, pr: NDArray, have: NDArray, sig0: NDArray
 
 
 def _delays(r_rx: NDArray, geo: Geometry, ionosphere: str, klobuchar: Klobuchar | None,
-            troposphere: str, mapping: TropoMapping) -> tuple[NDArray, NDArray]:
+            troposphere: str, mapping: TropoMapping, humidity: float = 0.5
+            ) -> tuple[NDArray, NDArray]:
     lla = earth.ecef_to_geodetic(r_rx)
     lat, lon = lla.lat[..., None], lla.lon[..., None]
     el, az = geo.elevation, geo.azimuth
@@ -303,7 +306,7 @@ def _delays(r_rx: NDArray, geo: Geometry, ionosphere: str, klobuchar: Klobuchar 
         iono = klobuchar_delay_m(klobuchar, lat, lon, el, az, geo.t_rx[..., None])
     if troposphere == "saastamoinen":
         h = np.clip(lla.h, -500.0, 11000.0)[..., None]
-        tropo = tropo_delay_m(lat, h, el, mapping=mapping)
+        tropo = tropo_delay_m(lat, h, el, mapping=mapping, relative_humidity=humidity)
     return iono, tropo
 
 
@@ -315,6 +318,7 @@ def pseudorange_corrections(
     klobuchar: Klobuchar | None = None,
     troposphere: Troposphere = "none",
     tropo_mapping: TropoMapping = "black_eisner",
+    relative_humidity: float = 0.5,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The atmospheric delays :func:`single_point` adds to the pseudorange model [m].
 
@@ -335,6 +339,9 @@ def pseudorange_corrections(
         Needed for ``"klobuchar"``.
     troposphere : {"none", "saastamoinen"}
     tropo_mapping : {"black_eisner", "cosecant"}
+    relative_humidity : float
+        Of the standard atmosphere the Saastamoinen delay is computed in, in
+        [0, 1] (:func:`insgnss.gnss.atmosphere.standard_atmosphere`).
 
     Returns
     -------
@@ -351,7 +358,15 @@ def pseudorange_corrections(
         raise TypeError(f"Expected `klobuchar` to be a Klobuchar with ionosphere='klobuchar', "
                         f"got {type(klobuchar).__name__}")
     r = as_array(r_rx_e, "r_rx_e", (-1, 3))
-    return _delays(r, geometry, ionosphere, klobuchar, troposphere, tropo_mapping)
+    return _delays(r, geometry, ionosphere, klobuchar, troposphere, tropo_mapping,
+                   _humidity(relative_humidity))
+
+
+def _humidity(relative_humidity: float) -> float:
+    rh = float(relative_humidity)
+    if not 0.0 <= rh <= 1.0:
+        raise ValueError(f"Expected `relative_humidity` in [0, 1], got {num(rh)}")
+    return rh
 
 
 def _dops(fix: _Fix) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray]:
@@ -421,6 +436,7 @@ def single_point(
     klobuchar: Klobuchar | None = None,
     troposphere: Troposphere = "none",
     tropo_mapping: TropoMapping = "black_eisner",
+    relative_humidity: float = 0.5,
     elevation_mask_deg: float | None = None,
     weighting: Weighting = "given",
     raim: bool = False,
@@ -480,6 +496,9 @@ def single_point(
         the iterate's latitude and height.
     tropo_mapping : {"black_eisner", "cosecant"}
         Mapping function of the troposphere.
+    relative_humidity : float
+        Relative humidity of the standard atmosphere of the troposphere
+        model, in [0, 1] (0.5; RTKLIB 2.4.2 takes 0.7).
     elevation_mask_deg : float, optional
         Pseudoranges of satellites below it are not used [deg] (default: all).
     weighting : {"given", "elevation", "cn0"}
@@ -507,8 +526,8 @@ def single_point(
     ValueError
         An option that is not one of those listed, ``"klobuchar"`` without
         coefficients, ``"iono-free"`` without L2 pseudoranges or with
-        ``apply_tgd=True``, ``"cn0"`` weighting without C/N0, a mask outside
-        [-90, 90] deg.
+        ``apply_tgd=True``, ``"cn0"`` weighting without C/N0, a humidity
+        outside [0, 1], a mask outside [-90, 90] deg.
     TypeError
         ``obs`` that is not GnssObservables, ``klobuchar`` that is not a
         Klobuchar.
@@ -568,11 +587,13 @@ def single_point(
     m = len(prn)
     setup = _Setup(table=table, prn=prn, apply_tgd=tgd, ionosphere=ionosphere,
                    klobuchar=klobuchar, troposphere=troposphere, mapping=tropo_mapping,
+                   humidity=_humidity(relative_humidity),
                    mask_rad=float(np.radians(mask)), weighting=weighting,
                    receiver_time=obs.time_tag == "receiver", min_sats=int(min_sats),
                    max_iter=int(max_iter), tol_m=float(tol_m))
     settings = {"ionosphere": ionosphere, "troposphere": troposphere,
                 "tropo_mapping": tropo_mapping if troposphere != "none" else "",
+                "relative_humidity": f"{relative_humidity:g}" if troposphere != "none" else "",
                 "weighting": weighting, "elevation_mask_deg": f"{mask:g}",
                 "apply_tgd": str(tgd), "time_tag": obs.time_tag, "raim": str(bool(raim))}
 
