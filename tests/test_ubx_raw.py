@@ -23,10 +23,23 @@ import pyubx2  # the test extra holds it: no skip when it is missing
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from insgnss.earth import ecef_to_geodetic
 from insgnss.gnss import ubx
+from insgnss.gnss.atmosphere import klobuchar_delay_m, tropo_delay_m
 from insgnss.gnss.observables import GnssObservables
-from insgnss.gnss.satellites import L1_WAVELENGTH, Ephemeris, satellite_states
+from insgnss.gnss.satellites import (
+    C_LIGHT,
+    L1_HZ,
+    L1_WAVELENGTH,
+    L2_HZ,
+    Ephemeris,
+    pseudorange_model,
+    satellite_states,
+    signal_geometry,
+)
+from insgnss.gnss.spp import single_point
 from insgnss.gnss.ubx import decode_lnav_subframe, read_ubx
+from insgnss.io.stations import load_geonet
 
 DATA = Path(__file__).parent / "data" / "ubx"
 RAWX = DATA / "pyubx2_rxm_rawx.ubx"
@@ -145,6 +158,125 @@ def test_to_observables(log: ubx.UbxRaw) -> None:
     o = invalid.to_observables()
     assert np.isnan(o.pseudorange_m[0, 2]) and np.isnan(o.range_rate_mps[0, 2])
     assert np.isnan(o.sigma_pr_m[0, 2]) and o.n_visible[0] == 3
+
+
+# ---------------------------------------------------------------- dual frequency (L2C)
+
+
+def _rawx_message(week: int, tow: float, meas: list[tuple[int, int, int, float]]) -> bytes:
+    """An RXM-RAWX (version 1) of (gnssId, svId, sigId, pseudorange) rows, by pyubx2."""
+    kw: dict[str, float | int] = dict(rcvTow=tow, week=week, leapS=13, numMeas=len(meas),
+                                      leapSec=1, version=1)
+    for i, (gnss, sv, sig, pr) in enumerate(meas, start=1):
+        kw.update({f"prMes_{i:02d}": pr, f"cpMes_{i:02d}": 0.0, f"doMes_{i:02d}": 0.0,
+                   f"gnssId_{i:02d}": gnss, f"svId_{i:02d}": sv, f"sigId_{i:02d}": sig,
+                   f"locktime_{i:02d}": 64500, f"cno_{i:02d}": 42, f"prStd_{i:02d}": 5,
+                   f"cpStd_{i:02d}": 15, f"doStd_{i:02d}": 6, f"prValid_{i:02d}": 1})
+    return pyubx2.UBXMessage("RXM", "RXM-RAWX", pyubx2.GET, **kw).serialize()
+
+
+@pytest.fixture(scope="module")
+def f9_log(tmp_path_factory) -> tuple[ubx.UbxRaw, object, np.ndarray]:
+    """A dual-frequency u-blox F9 log as the receiver would write it, built with pyubx2.
+
+    No real RAWX log with L2C is available, so this one is synthesised: the receiver
+    at GEONET 0759's header position (2005-04-02 00:00 GPST, 5 epochs at 30 s), its
+    real broadcast ephemerides, a clock 0.2 ms + 0.1 ppm off (time tags = GPS time +
+    that error), and per satellite above 10 deg the L1 C/A and L2C pseudoranges of
+    IS-GPS-200 (``P1 = rho + c dt - c (dt_sv - T_GD) + I + T``,
+    ``P2 = rho + c dt - c (dt_sv - gamma T_GD) + gamma I + T``, gamma = (f1/f2)^2) with
+    an ionosphere 1.5 times the broadcast Klobuchar model and the Saastamoinen
+    troposphere. G07 has L2 CM only (no CL), G11 no L2; Galileo E5b and GLONASS L2 OF
+    rows with the same svIds are decoys.
+    """
+    st = load_geonet("0759")
+    r = st.reference_r_e
+    lla = ecef_to_geodetic(r)
+    prn = np.array([1, 4, 7, 8, 11, 19, 20, 24, 28])
+    t_gps = st.obs.tow[0] + 30.0 * np.arange(5)
+    dt_rx = 2.0e-4 + 1.0e-7 * (t_gps - t_gps[0])
+    rr = np.broadcast_to(r, (t_gps.size, 3))
+    geo = signal_geometry(rr, t_gps, st.ephemerides, prn, apply_tgd=False)
+    tgd = np.array([next(e.tgd for e in st.ephemerides if e.prn == p) for p in prn])
+    iono = 1.5 * klobuchar_delay_m(st.klobuchar, lla.lat, lla.lon, geo.elevation,
+                                   geo.azimuth, t_gps[:, None])
+    tropo = tropo_delay_m(lla.lat, lla.h, geo.elevation)
+    base = pseudorange_model(rr, C_LIGHT * dt_rx, geo) + tropo
+    gamma = (L1_HZ / L2_HZ) ** 2
+    p1 = base + C_LIGHT * tgd + iono
+    p2 = base + gamma * C_LIGHT * tgd + gamma * iono
+    up = np.degrees(geo.elevation) >= 10.0
+    log = b""
+    for k in range(t_gps.size):
+        rows: list[tuple[int, int, int, float]] = []
+        for j, p in enumerate(prn):
+            if not up[k, j]:
+                continue
+            rows.append((0, int(p), 0, float(p1[k, j])))
+            if p == 7:
+                rows.append((0, 7, 4, float(p2[k, j])))  # L2 CM only
+            elif p != 11:
+                rows += [(0, int(p), 3, float(p2[k, j])), (0, int(p), 4, float(p2[k, j]) + 0.3)]
+            rows.append((2, int(p), 5, float(p1[k, j]) + 1.0e3))  # Galileo E5b decoy
+        rows.append((6, 8, 2, 2.1e7))  # GLONASS L2 OF decoy
+        log += _rawx_message(1316, float(t_gps[k] + dt_rx[k]), rows)
+    path = tmp_path_factory.mktemp("f9") / "f9_l2c.ubx"
+    path.write_bytes(log)
+    return read_ubx(path), st, up
+
+
+def test_l2c_from_rawx_gives_the_iono_free_solution(f9_log) -> None:
+    """The L2C pseudoranges of a (synthetic) F9 log make the ionosphere-free fix exact.
+
+    Noise-free pseudoranges in the message's float64: the iono-free solution is at the
+    station to the solver's 0.1 mm step, while L1 with the broadcast model keeps the
+    0.5 Klobuchar the model lacks (metres).
+    """
+    raw, st, up = f9_log
+    counts = raw.signal_counts()
+    n_cm_only, n_no_l2 = up[:, 2].sum(), up[:, 4].sum()
+    n_l1 = int(up.sum())
+    assert counts["GPS L1C/A"] == n_l1 and counts["Galileo E5bI"] == n_l1
+    assert counts["GPS L2CL"] == n_l1 - n_cm_only - n_no_l2
+    assert counts["GPS L2CM"] == n_l1 - n_no_l2 and counts["GLONASS L2OF"] == 5
+    cl, cm = raw.gps_signal("L2CL"), raw.gps_signal("L2CM")
+    assert cl.signal == "L2CL" and 7 not in cl.prn and 11 not in cm.prn
+    obs = raw.to_observables(sigma_pr_m=0.5, l2_signal="L2C")
+    assert obs.pseudorange_l2_m is not None
+    assert obs.prn.tolist() == [p for p, u in zip((1, 4, 7, 8, 11, 19, 20, 24, 28), up.any(0),
+                                                  strict=True) if u]
+    j7, j11, j20 = (int(np.flatnonzero(obs.prn == p)[0]) for p in (7, 11, 20))
+    assert np.isnan(obs.pseudorange_l2_m[:, j11]).all()
+    # "L2C": CL where tracked (CM is 0.3 m off here, so the choice shows), else CM
+    np.testing.assert_array_equal(obs.pseudorange_l2_m[:, j20], cl.pseudorange_m[
+        :, int(np.flatnonzero(cl.prn == 20)[0])])
+    np.testing.assert_array_equal(obs.pseudorange_l2_m[:, j7], cm.pseudorange_m[
+        :, int(np.flatnonzero(cm.prn == 7)[0])])
+    kw = dict(troposphere="saastamoinen", elevation_mask_deg=10.0, weighting="elevation")
+    sol = single_point(obs, st.ephemerides, ionosphere="iono-free", **kw)
+    assert sol.valid_r.all()
+    assert np.abs(sol.r_e - st.reference_r_e).max() < 1e-3
+    assert sol.used[:, j7].any() and not sol.used[:, j11].any()
+    l1 = single_point(obs, st.ephemerides, ionosphere="klobuchar", klobuchar=st.klobuchar,
+                      **kw)
+    assert np.linalg.norm(l1.r_e - st.reference_r_e, axis=1).min() > 1.0
+    only_cl = raw.to_observables(l2_signal="L2CL")
+    assert only_cl.pseudorange_l2_m is not None
+    assert np.isnan(only_cl.pseudorange_l2_m[:, j7]).all()
+
+
+def test_l2_signal_arguments(f9_log, log: ubx.UbxRaw) -> None:
+    raw, _, _ = f9_log
+    with pytest.raises(ValueError, match="`l2_signal` None, 'L2CL', 'L2CM' or 'L2C', got 'L5'"):
+        raw.to_observables(l2_signal="L5")
+    with pytest.raises(ValueError, match="`signal` one of"):
+        raw.gps_signal("L2")
+    # the real log tracks L1 only: asking for L2C names the file and what it holds
+    with pytest.raises(ValueError, match=r"pyubx2_rxm_rawx.ubx: no GPS L2C .*GPS L1C/A': 56"):
+        log.to_observables(l2_signal="L2C")
+    assert ubx.signal_name(0, 3) == "GPS L2CL" and ubx.signal_name(9, 0) == "gnssId 9 sigId 0"
+    assert log.signal_counts() == {"GPS L1C/A": 56, "Galileo E1C": 70, "BeiDou B1I D1": 83,
+                                   "GLONASS L1OF": 105}
 
 
 # ---------------------------------------------------------------- subframes

@@ -54,6 +54,7 @@ __all__ = [
     "L1_WAVELENGTH",
     "L2_HZ",
     "L2_WAVELENGTH",
+    "L5_HZ",
     "Ephemeris",
     "EphemerisTable",
     "EphemerisLike",
@@ -92,6 +93,9 @@ L2_HZ = 1227.60e6  #: GPS L2 carrier frequency [Hz]
 
 
 L2_WAVELENGTH = C_LIGHT / L2_HZ  #: GPS L2 wavelength [m]
+
+
+L5_HZ = 1176.45e6  #: GPS L5 carrier frequency [Hz] (IS-GPS-705)
 
 
 _OMEGA_E_GPS_E = np.array([0.0, 0.0, OMEGA_E_DOT_GPS])  # the Earth rotation vector of IS-GPS-200

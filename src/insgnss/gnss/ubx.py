@@ -4,12 +4,15 @@
 NMEA and RTCM 3 frames in between allowed) into :class:`UbxRaw`: every
 ``RXM-RAWX`` measurement with its flags, one row per measurement, and the GPS
 LNAV ephemerides decoded from the ``RXM-SFRBX`` subframes 1-3
-(:class:`insgnss.gnss.satellites.Ephemeris`). :meth:`UbxRaw.gps_l1` lays the
-GPS L1 C/A measurements out on an epoch x satellite grid and
+(:class:`insgnss.gnss.satellites.Ephemeris`). Each measurement keeps its
+signal (``sigId``, named by :func:`signal_name`); :meth:`UbxRaw.gps_signal`
+lays one GPS signal (L1 C/A, L2 CL, L2 CM, L5 I, L5 Q) out on an epoch x
+satellite grid, :meth:`UbxRaw.gps_l1` the L1 C/A one, and
 :meth:`UbxRaw.to_observables` turns them into the
 :class:`insgnss.gnss.observables.GnssObservables` that the single-point
-solution and the tight coupling consume. :func:`decode_lnav_subframe` decodes
-one subframe.
+solution and the tight coupling consume, with the L2C pseudoranges of a
+dual-frequency receiver (u-blox F9) for the ionosphere-free combination.
+:func:`decode_lnav_subframe` decodes one subframe.
 
 pyubx2 is an optional dependency (``pip install insgnss[ubx]``), imported when a
 file is read. The framing (sync characters, length, the 8-bit Fletcher
@@ -21,6 +24,19 @@ Conventions
 * ``rcvTow`` / ``week`` are the receiver's time tag: GPS time plus the receiver
   clock error (RINEX's "receiver time"). ``leapS`` (GPS - UTC) is reported with
   its validity flag.
+* Signals (``sigId`` within each ``gnssId``, u-blox F9 interface description,
+  "signal identifiers", as pyubx2 1.4 tabulates them): GPS 0 L1 C/A, 3 L2 CL,
+  4 L2 CM, 6 L5 I, 7 L5 Q; SBAS 0 L1 C/A; Galileo 0 E1 C, 1 E1 B, 3 E5a I,
+  4 E5a Q, 5 E5b I, 6 E5b Q, 8 E6 B, 9 E6 C; BeiDou 0 B1I D1, 1 B1I D2,
+  2 B2I D1, 3 B2I D2, 4 B3I D1, 5 B1C pilot, 6 B1C data, 7 B2a pilot,
+  8 B2a data, 10 B3I D2; QZSS 0 L1 C/A, 1 L1S, 4 L2 CM, 5 L2 CL, 8 L5 I,
+  9 L5 Q, 12 L1C/B; GLONASS 0 L1 OF, 2 L2 OF; NavIC 0 L5 A. Every
+  measurement is read whatever its signal; a pair not in this list keeps its
+  numbers (``signal_name`` says "sigId n").
+* L2C and the broadcast clock: the LNAV clock refers to the P(Y) codes' L1/L2
+  ionosphere-free combination, so L1 C/A with L2C carries the inter-signal
+  biases of those codes (CNAV's ISC_L1C/A and ISC_L2C, decimetres; not in LNAV,
+  not applied).
 * Doppler: u-blox reports it positive for an approaching satellite, as RINEX
   does, so the pseudorange rate is ``-wavelength * doppler_hz``.
 * Carrier phase: in cycles, growing with the range (the RINEX sign), valid only
@@ -59,11 +75,13 @@ from numpy.typing import ArrayLike, NDArray
 from .._text import PathLike, read_bytes
 from .._validate import as_array, num, readonly
 from .observables import GnssObservables
-from .satellites import L1_WAVELENGTH, Ephemeris
+from .satellites import L1_HZ, L1_WAVELENGTH, L2_HZ, L5_HZ, Ephemeris
 from .time import SECONDS_PER_WEEK
 
 __all__ = [
     "GNSS_IDS",
+    "GPS_SIGNALS",
+    "signal_name",
     "UbxRaw",
     "GpsL1Epochs",
     "LnavSubframe",
@@ -75,6 +93,54 @@ __all__ = [
 #: u-blox ``gnssId`` of each system (UBX protocol, "GNSS identifiers").
 GNSS_IDS = {"GPS": 0, "SBAS": 1, "Galileo": 2, "BeiDou": 3, "IMES": 4, "QZSS": 5,
             "GLONASS": 6, "NavIC": 7}
+
+
+#: u-blox ``sigId`` and carrier frequency [Hz] of each GPS signal.
+GPS_SIGNALS: dict[str, tuple[int, float]] = {
+    "L1C/A": (0, L1_HZ), "L2CL": (3, L2_HZ), "L2CM": (4, L2_HZ), "L5I": (6, L5_HZ),
+    "L5Q": (7, L5_HZ),
+}
+
+# (gnssId, sigId) -> signal (see the module notes)
+_SIGNALS: dict[tuple[int, int], str] = {
+    (0, 0): "L1C/A", (0, 3): "L2CL", (0, 4): "L2CM", (0, 6): "L5I", (0, 7): "L5Q",
+    (1, 0): "L1C/A",
+    (2, 0): "E1C", (2, 1): "E1B", (2, 3): "E5aI", (2, 4): "E5aQ", (2, 5): "E5bI",
+    (2, 6): "E5bQ", (2, 8): "E6B", (2, 9): "E6C",
+    (3, 0): "B1I D1", (3, 1): "B1I D2", (3, 2): "B2I D1", (3, 3): "B2I D2", (3, 4): "B3I D1",
+    (3, 5): "B1C pilot", (3, 6): "B1C data", (3, 7): "B2a pilot", (3, 8): "B2a data",
+    (3, 10): "B3I D2",
+    (5, 0): "L1C/A", (5, 1): "L1S", (5, 4): "L2CM", (5, 5): "L2CL", (5, 8): "L5I",
+    (5, 9): "L5Q", (5, 12): "L1C/B",
+    (6, 0): "L1OF", (6, 2): "L2OF",
+    (7, 0): "L5A",
+}
+
+
+def signal_name(gnss_id: int, sig_id: int) -> str:
+    """The name of a u-blox (gnssId, sigId) pair, e.g. ``"GPS L2CL"``.
+
+    Parameters
+    ----------
+    gnss_id, sig_id : int
+        As in ``RXM-RAWX`` (:data:`GNSS_IDS`; the signal within the system).
+
+    Returns
+    -------
+    str
+        System and signal; ``"<system> sigId <n>"`` for a pair not in the
+        u-blox table (module notes), ``"gnssId <g> sigId <n>"`` for an unknown
+        system.
+
+    Examples
+    --------
+    >>> signal_name(0, 3), signal_name(2, 5), signal_name(0, 9)
+    ('GPS L2CL', 'Galileo E5bI', 'GPS sigId 9')
+    """
+    systems = {v: k for k, v in GNSS_IDS.items()}
+    g, sig = int(gnss_id), int(sig_id)
+    system = systems.get(g, f"gnssId {g}")
+    return f"{system} {_SIGNALS.get((g, sig), f'sigId {sig}')}"
 
 
 _SYNC = b"\xb5\x62"
@@ -111,7 +177,8 @@ class UbxRaw:
         Index into the epoch arrays of each measurement.
     gnss_id, sv_id, sig_id, freq_id : ndarray of int, shape (k,)
         u-blox system (:data:`GNSS_IDS`), satellite number in the system,
-        signal (0 = GPS L1 C/A) and GLONASS frequency slot + 7.
+        signal (0 = GPS L1 C/A, 3 = L2 CL, 4 = L2 CM, ...: :func:`signal_name`)
+        and GLONASS frequency slot + 7.
     pseudorange_m : ndarray, shape (k,)
         Pseudorange [m]; NaN where the receiver flags it invalid.
     carrier_phase_cycles : ndarray, shape (k,)
@@ -182,9 +249,33 @@ class UbxRaw:
         """Continuous receiver time [s since the GPS epoch], shape (n,)."""
         return self.week * SECONDS_PER_WEEK + self.rcv_tow
 
-    def gps_l1(self) -> GpsL1Epochs:
-        """The GPS L1 C/A measurements on an epoch x satellite grid (NaN where absent)."""
-        sel = (self.gnss_id == GNSS_IDS["GPS"]) & (self.sig_id == 0)
+    def signal_counts(self) -> dict[str, int]:
+        """Measurements of each signal in the log, by :func:`signal_name`."""
+        pairs, counts = np.unique(np.stack([self.gnss_id, self.sig_id], axis=1), axis=0,
+                                  return_counts=True) if self.epoch.size else ((), ())
+        return {signal_name(g, s): int(c) for (g, s), c in zip(pairs, counts, strict=True)}
+
+    def gps_signal(self, signal: str = "L1C/A") -> GpsL1Epochs:
+        """The measurements of one GPS signal on an epoch x satellite grid (NaN where absent).
+
+        Parameters
+        ----------
+        signal : {"L1C/A", "L2CL", "L2CM", "L5I", "L5Q"}
+            The signal (:data:`GPS_SIGNALS`).
+
+        Returns
+        -------
+        GpsL1Epochs
+            One column per PRN that has the signal, ``signal`` set.
+
+        Raises
+        ------
+        ValueError
+            A signal that is not one of those listed.
+        """
+        if signal not in GPS_SIGNALS:
+            raise ValueError(f"Expected `signal` one of {list(GPS_SIGNALS)}, got {signal!r}")
+        sel = (self.gnss_id == GNSS_IDS["GPS"]) & (self.sig_id == GPS_SIGNALS[signal][0])
         prn = np.unique(self.sv_id[sel])
         n, m = len(self), prn.size
         row, col = self.epoch[sel], np.searchsorted(prn, self.sv_id[sel])
@@ -201,8 +292,12 @@ class UbxRaw:
             doppler_hz=grid(self.doppler_hz), cn0_dbhz=grid(self.cn0_dbhz),
             lock_time_s=grid(self.lock_time_s), pr_std_m=grid(self.pr_std_m),
             doppler_std_hz=grid(self.doppler_std_hz),
-            half_cycle_valid=grid(self.half_cycle_valid, False),
+            half_cycle_valid=grid(self.half_cycle_valid, False), signal=signal,
         )
+
+    def gps_l1(self) -> GpsL1Epochs:
+        """The GPS L1 C/A measurements on an epoch x satellite grid (NaN where absent)."""
+        return self.gps_signal("L1C/A")
 
     def to_observables(
         self,
@@ -210,8 +305,14 @@ class UbxRaw:
         t: ArrayLike | None = None,
         sigma_pr_m: float | None = None,
         sigma_rr_mps: float | None = None,
+        l2_signal: str | None = None,
     ) -> GnssObservables:
         """GPS L1 C/A pseudoranges and range rates as :class:`GnssObservables`.
+
+        With ``l2_signal`` the L2C pseudoranges of the same epochs and
+        satellites fill ``pseudorange_l2_m`` for the ionosphere-free
+        combination (``single_point(..., ionosphere="iono-free")``,
+        ``build_measurements(..., ionosphere="iono-free")``).
 
         Parameters
         ----------
@@ -224,6 +325,10 @@ class UbxRaw:
         sigma_rr_mps : float, optional
             Range-rate standard deviation [m/s]; default the receiver's
             Doppler estimate times the L1 wavelength.
+        l2_signal : {"L2CL", "L2CM", "L2C"}, optional
+            The L2 pseudorange to add: the CL (pilot) or CM (data) code, or
+            ``"L2C"``: CL where tracked, else CM. Default: none (single
+            frequency, ``pseudorange_l2_m`` None).
 
         Returns
         -------
@@ -237,11 +342,16 @@ class UbxRaw:
         ------
         ValueError
             No epochs, a non-positive sigma, ``t`` of the wrong shape or not
-            increasing.
+            increasing, an ``l2_signal`` not listed, or one of which the log
+            holds no measurement.
         """
         if len(self) == 0:
             raise ValueError(f"{self.name}: no RXM-RAWX epochs to make observables of")
+        if l2_signal not in (None, "L2CL", "L2CM", "L2C"):
+            raise ValueError(f"Expected `l2_signal` None, 'L2CL', 'L2CM' or 'L2C', got "
+                             f"{l2_signal!r}")
         g = self.gps_l1()
+        pr_l2 = None if l2_signal is None else self._l2_on(g.prn, l2_signal)
         pr = g.pseudorange_m
         rr = np.where(np.isfinite(pr), -L1_WAVELENGTH * g.doppler_hz, np.nan)
         spr = np.where(np.isfinite(pr), g.pr_std_m, np.nan)
@@ -257,8 +367,23 @@ class UbxRaw:
         return GnssObservables(
             t=self.t_gps if t is None else as_array(t, "t", (None,)), tow=self.rcv_tow,
             prn=g.prn, pseudorange_m=pr, range_rate_mps=rr, sigma_pr_m=spr, sigma_rr_mps=srr,
-            cn0_dbhz=g.cn0_dbhz, time_tag="receiver",
+            cn0_dbhz=g.cn0_dbhz, pseudorange_l2_m=pr_l2, time_tag="receiver",
         )
+
+    def _l2_on(self, prn: NDArray[np.int64], l2_signal: str) -> NDArray[np.float64]:
+        """L2C pseudoranges on the epochs and PRN columns ``prn`` (NaN where absent)."""
+        out = np.full((len(self), prn.size), np.nan)
+        for signal in ("L2CM", "L2CL") if l2_signal == "L2C" else (l2_signal,):
+            g = self.gps_signal(signal)  # CL last: it wins where both are tracked
+            have = np.isin(g.prn, prn)
+            cols = np.searchsorted(prn, g.prn[have])
+            vals = g.pseudorange_m[:, have]
+            sub = out[:, cols]
+            out[:, cols] = np.where(np.isfinite(vals), vals, sub)
+        if not np.isfinite(out).any():
+            raise ValueError(f"{self.name}: no GPS {l2_signal} pseudorange of an L1 C/A "
+                             f"satellite in the log (signals: {self.signal_counts()})")
+        return out
 
 
 @dataclass(frozen=True)
@@ -279,6 +404,9 @@ class GpsL1Epochs:
         The receiver's standard deviation estimates [m], [Hz].
     half_cycle_valid : ndarray of bool, shape (n, m)
         Whether the half-cycle ambiguity of the phase is resolved.
+    signal : str
+        The GPS signal of the grid (:data:`GPS_SIGNALS`; the class serves
+        every GPS signal despite its name).
     """
 
     week: NDArray[np.int64]
@@ -292,6 +420,7 @@ class GpsL1Epochs:
     pr_std_m: NDArray[np.float64]
     doppler_std_hz: NDArray[np.float64]
     half_cycle_valid: NDArray[np.bool_]
+    signal: str = "L1C/A"
 
 
 @dataclass(frozen=True)
