@@ -9,6 +9,7 @@ interpolation.
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import gzip
 import re
 import warnings
@@ -19,8 +20,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from insgnss.gnss.observables import from_rinex
 from insgnss.gnss.satellites import C_LIGHT, Ephemeris, satellite_states
 from insgnss.gnss.sp3 import DEFAULT_POINTS, Sp3Orbits, read_sp3
+from insgnss.gnss.spp import single_point
+from insgnss.io.stations import load_geonet
 
 DATA = Path(__file__).parent / "data" / "sp3"
 IGS = DATA / "igr21882_12h.sp3.gz"  # SP3-c, GPS week 2188, 172800 s of week, 15 min
@@ -211,6 +215,97 @@ def test_broadcast_orbit_through_sp3(igs: Sp3Orbits) -> None:
     assert np.abs(p.clock_bias_s - q.clock_bias_s - (p.relativistic_s - q.relativistic_s)
                   ).max() < 1e-15
     assert np.ptp(q.relativistic_s) > 1e-8  # the term tested is there: +-2.2e-8 s x e / 0.006
+
+
+def _write_sp3(path: Path, ephs: list[Ephemeris], week: int, tow: np.ndarray) -> None:
+    """An SP3-c file of the broadcast orbits and clocks at GPS week / times ``tow``.
+
+    The fixed columns of the SP3-c format (positions in km, clocks in microseconds,
+    6 decimals: 0.5 mm and 0.5e-12 s of rounding). The clock written is the
+    broadcast one (relativistic term included, no T_GD) minus the IGS convention's
+    relativistic term -2 r.v / c^2, which ``Sp3Orbits.states`` adds back: the file
+    then holds what a precise product made of the broadcast records would hold.
+    """
+    prns = [e.prn for e in ephs]
+    t0 = datetime.datetime(1980, 1, 6) + datetime.timedelta(seconds=week * 604800.0)
+
+    def date(t: float) -> str:
+        d = t0 + datetime.timedelta(seconds=float(t))
+        return (f"{d.year:4d} {d.month:2d} {d.day:2d} {d.hour:2d} {d.minute:2d} "
+                f"{d.second + d.microsecond * 1e-6:11.8f}")
+
+    lines = [f"#cP{date(tow[0])} {tow.size:7d} ORBIT IGS05 BCT  TST",
+             f"## {week:4d} {tow[0]:15.8f} {tow[1] - tow[0]:14.8f} 53462 0.0000000000000"]
+    ids = [f"G{p:02d}" for p in prns] + ["  0"] * (85 - len(prns))
+    for k in range(5):
+        head = f"+  {len(prns):3d}   " if k == 0 else "+        "
+        lines.append(head + "".join(ids[17 * k : 17 * k + 17]))
+    lines += ["++         " + "  0" * 17] * 5
+    lines += ["%c G  cc GPS ccc cccc cccc cccc cccc ccccc ccccc ccccc ccccc",
+              "%c cc cc ccc ccc cccc cccc cccc cccc ccccc ccccc ccccc ccccc",
+              "%f  1.2500000  1.025000000  0.00000000000  0.000000000000000",
+              "%f  0.0000000  0.000000000  0.00000000000  0.000000000000000",
+              "%i    0    0    0    0      0      0      0      0         0",
+              "%i    0    0    0    0      0      0      0      0         0"]
+    lines += ["/* BROADCAST ORBITS AND CLOCKS RESAMPLED (INSGNSS TEST)"] + ["/*"] * 3
+    for t in tow:
+        lines.append(f"*  {date(t)}")
+        for e in ephs:
+            b = satellite_states(e, e.prn, t, apply_tgd=False)
+            rel_rv = -2.0 * float(b.r_e @ b.v_e) / C_LIGHT**2
+            x, y, z = b.r_e * 1e-3
+            lines.append(f"PG{e.prn:02d}{x:14.6f}{y:14.6f}{z:14.6f}"
+                         f"{(float(b.clock_bias_s) - rel_rv) * 1e6:14.6f}")
+    lines.append("EOF")
+    path.write_text("\n".join(lines) + "\n")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("ionosphere", ["iono-free", "klobuchar"])
+def test_station_positions_from_an_sp3_file_equal_the_broadcast_ones(tmp_path: Path,
+                                                                     ionosphere: str) -> None:
+    """The SP3 path end to end on real observations: file, reader, interpolation, solution.
+
+    No precise product of the GEONET day (2005-04-02) and no broadcast ephemeris of
+    the days of the shipped SP3 products (2021-12) are available offline, so the
+    precise-against-broadcast comparison on real data cannot be made here; instead
+    the broadcast orbits of 0759 (one record per satellite) are written as an SP3-c
+    file at 15 min, read back, interpolated (10 points) and used as a state source
+    for the single-point solution of the real observations. The two solutions agree
+    to the file's rounding (0.5 mm in position, 0.15 mm in clock) and the 15-min
+    interpolation (about 1 mm, ``test_held_out_epochs_of_a_15_min_grid``) times the
+    dilution of precision (PDOP up to 2.7 here): 4.6 mm, 5 mm allowed; measured
+    1.7 mm in position and 1.1 mm in clock bias, iono-free and Klobuchar alike
+    (T_GD passed to ``states`` for the L1 solution).
+    """
+    stn = load_geonet("0759")
+    mid = stn.obs.tow[0] + 1800.0
+    ephs = []
+    for p in sorted({e.prn for e in stn.ephemerides}):
+        cand = [e for e in stn.ephemerides if e.prn == p]
+        ephs.append(min(cand, key=lambda e: abs(e.toe - mid)))
+    tow = stn.obs.tow[0] - 7200.0 + 900.0 * np.arange(21)  # 22:00 to 03:00
+    path = tmp_path / "brdc0759.sp3"
+    _write_sp3(path, ephs, 1316, tow)
+    orbits = read_sp3(path)
+    assert orbits.version == "c" and len(orbits) == 21 and len(orbits.sats) == len(ephs)
+    tgd = {e.prn: e.tgd for e in ephs}
+    use_tgd = ionosphere == "klobuchar"
+
+    def source(prn: np.ndarray, t_tx: np.ndarray):
+        g = np.vectorize(tgd.get)(prn) if use_tgd else 0.0
+        return orbits.states(prn, t_tx, tgd_s=g)
+
+    obs = from_rinex(stn.obs, sigma_pr_m=0.5)
+    kw = dict(ionosphere=ionosphere, klobuchar=stn.klobuchar, troposphere="saastamoinen",
+              elevation_mask_deg=10.0, weighting="elevation")
+    a = single_point(obs, source, **kw)
+    b = single_point(obs, ephs, **kw)
+    assert a.valid_r.all() and b.valid_r.all()
+    np.testing.assert_array_equal(a.used, b.used)
+    d = np.linalg.norm(a.r_e - b.r_e, axis=1)
+    assert d.max() < 5e-3
+    assert np.abs(a.clock_bias_m - b.clock_bias_m).max() < 5e-3
 
 
 # ---------------------------------------------------------------- arguments
