@@ -459,6 +459,38 @@ def test_iono_free_error_is_the_satellites_and_common_to_both_stations(stations)
         assert raw > 3.0 and d3 < 0.6 * raw  # measured 3.38 -> 1.66 m, 3.22 -> 1.59 m
 
 
+def test_p1_c1_code_bias_shifts_the_c1_code_and_the_combination(stations) -> None:
+    """A P1 - C1 bias given per PRN moves that satellite's C1 by it, iono-free by 2.55 times.
+
+    These files hold C1 (C/A code), not P1; the broadcast clock refers to P1/P2. No
+    code-bias product is shipped, so the values here are made up: what is pinned is
+    where the correction acts (the L1 code of the named satellites only, before the
+    combination) and that a P-code file refuses it.
+    """
+    st = stations["0759"]
+    assert st.obs.signals["pseudorange"] == "C1"
+    raw = from_rinex(st.obs, sigma_pr_m=0.5)
+    fixed = from_rinex(st.obs, sigma_pr_m=0.5, p1_c1_bias_m={7: 0.3, 28: -0.45, 99: 1.0})
+    d = fixed.pseudorange_m - raw.pseudorange_m
+    j7, j28 = (int(np.flatnonzero(raw.prn == p)[0]) for p in (7, 28))
+    ok = np.isfinite(raw.pseudorange_m)
+    np.testing.assert_allclose(d[ok[:, j7], j7], 0.3, atol=1e-8)
+    np.testing.assert_allclose(d[ok[:, j28], j28], -0.45, atol=1e-8)
+    others = np.ones(raw.prn.size, bool)
+    others[[j7, j28]] = False
+    assert np.all(d[:, others][ok[:, others]] == 0.0)
+    np.testing.assert_array_equal(fixed.pseudorange_l2_m, raw.pseudorange_l2_m)
+    assert raw.pseudorange_l2_m is not None and fixed.pseudorange_l2_m is not None
+    d_if = (iono_free(fixed.pseudorange_m, fixed.pseudorange_l2_m)
+            - iono_free(raw.pseudorange_m, raw.pseudorange_l2_m))
+    assert np.nanmax(np.abs(d_if[:, j7] - IONO_FREE_GAIN_L1 * 0.3)) < 1e-6  # 2.546 x
+    p_code = dataclasses.replace(st.obs, signals={**st.obs.signals, "pseudorange": "P1"})
+    with pytest.raises(ValueError, match="C/A code .* got one of code 'P1'"):
+        from_rinex(p_code, p1_c1_bias_m={7: 0.3})
+    with pytest.raises(ValueError, match=r"finite `p1_c1_bias_m\[7\]`"):
+        from_rinex(st.obs, p1_c1_bias_m={7: math.nan})
+
+
 @pytest.mark.parametrize("station", GEONET_STATIONS)
 def test_each_correction_is_pinned_by_the_vertical_error(stations, station) -> None:
     """No corrections: about -14.5 m down (the solution is high); each model removes its part."""

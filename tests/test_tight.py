@@ -829,3 +829,15 @@ def test_the_range_rate_light_time_factor_is_an_option():
         assert abs(b - a) < 0.015
     with pytest.raises(TypeError, match="`light_time`"):
         dataclasses.replace(rr, light_time="no")
+
+
+def test_filter_config_refuses_a_clock_block_without_its_model():
+    """Issue 13: a layout with the clock block and no clock model is refused with the remedy."""
+    with pytest.raises(ValueError, match=r"block 'clk'.*ClockModel\.aux_model.*tight_filter"):
+        ekf.FilterConfig(TACTICAL, layout=TIGHT17)
+    cfg = ekf.FilterConfig(TACTICAL, layout=TIGHT17,
+                           aux=(TCXO.aux_model(1000.0, 400.0, 3.0, 0.25),))
+    assert cfg.state_layout["clk"] == slice(15, 17)
+    with pytest.raises(ValueError, match="one AuxModel per block"):
+        ekf.FilterConfig(TACTICAL, layout=TIGHT17,
+                         aux=(TCXO.aux_model(0.0, 0.0, 1.0, 1.0),) * 2)

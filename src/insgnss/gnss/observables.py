@@ -12,6 +12,7 @@ observables.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Literal
 
@@ -345,6 +346,23 @@ def phase_range_rate(
     return out
 
 
+def _code_bias_row(obs: ObsEpochs, bias: Mapping[int, float]) -> NDArray[np.float64]:
+    """The P1 - C1 bias of each column of ``obs`` [m] (0 where none is given), checked."""
+    code = obs.signals.get("pseudorange", "")
+    if code not in ("C1", "C1C"):
+        raise ValueError(f"Expected `p1_c1_bias_m` only for an L1 pseudorange of C/A code "
+                         f"(C1 or C1C), got one of code {code!r} (P code needs none)")
+    row = np.zeros(obs.prn.size)
+    for prn, value in bias.items():
+        if isinstance(prn, bool) or not isinstance(prn, (int, np.integer)):
+            raise ValueError(f"Expected the PRNs of `p1_c1_bias_m` to be integers, got {prn!r}")
+        v = float(value)
+        if not np.isfinite(v):
+            raise ValueError(f"Expected a finite `p1_c1_bias_m[{prn}]` [m], got {value!r}")
+        row[obs.prn == prn] = v
+    return row
+
+
 def from_rinex(
     obs: ObsEpochs,
     *,
@@ -353,6 +371,7 @@ def from_rinex(
     t: ArrayLike | None = None,
     smoothing_s: float | None = None,
     range_rate: Literal["doppler", "phase"] = "doppler",
+    p1_c1_bias_m: Mapping[int, float] | None = None,
 ) -> GnssObservables:
     """Observables of the GPS observations of a RINEX file.
 
@@ -379,10 +398,28 @@ def from_rinex(
         Range rates from the L1 Doppler (``-L1_WAVELENGTH * doppler_hz``) or,
         for files without Doppler, from the L1 phase by central differences
         (:func:`phase_range_rate`).
+    p1_c1_bias_m : mapping of int to float, optional
+        The P1 - C1 differential code bias of each PRN [m] (a code-bias
+        product's value in ns times 0.299792458), added to an L1 pseudorange
+        of C/A code (``C1`` / ``C1C``) so that it refers to the P code, as
+        the broadcast clock and T_GD do (IS-GPS-200 20.3.3.3.3.2; RTKLIB's
+        ``pntpos.c`` applies the same correction). A satellite not in the
+        mapping is left as it is. Default: none, the C/A code taken for P1
+        (``docs/real_gnss.md``: with the ionosphere-free combination the bias
+        enters 2.55 times).
 
     Returns
     -------
     GnssObservables
+
+    Raises
+    ------
+    ValueError
+        A sigma that is not positive, a ``range_rate`` not listed, a code bias
+        that is not finite or a PRN that is not an integer, or code biases for
+        a file whose L1 pseudorange is not C/A code.
+    TypeError
+        ``obs`` that is not ObsEpochs.
     """
     if not isinstance(obs, ObsEpochs):
         raise TypeError(f"Expected `obs` to be ObsEpochs, got {type(obs).__name__}")
@@ -391,6 +428,8 @@ def from_rinex(
     if range_rate not in ("doppler", "phase"):
         raise ValueError(f"Expected `range_rate` 'doppler' or 'phase', got {range_rate!r}")
     pr = obs.pseudorange_m
+    if p1_c1_bias_m is not None:
+        pr = pr + _code_bias_row(obs, p1_c1_bias_m)
     if range_rate == "doppler":
         rr = -L1_WAVELENGTH * obs.doppler_hz
     else:
