@@ -348,6 +348,28 @@ def test_iono_free_reaches_the_target_with_carrier_smoothing(stations, station) 
     assert -3.0 < mean[2] < -1.8
 
 
+def test_relative_humidity_of_the_troposphere_model(stations) -> None:
+    """The humidity moves the wet delay only: ZWD(0.7) - ZWD(0.5) times the mapping."""
+    st = stations["0759"]
+    sol = _spp(st, **KLOB)
+    geo = signal_geometry(sol.r_e[:3], sol.tow[:3] - sol.clock_bias_m[:3] / C_LIGHT,
+                          st.ephemerides, sol.prn)
+    _, t5 = pseudorange_corrections(sol.r_e[:3], geo, troposphere="saastamoinen")
+    _, t7 = pseudorange_corrections(sol.r_e[:3], geo, troposphere="saastamoinen",
+                                    relative_humidity=0.7)
+    lla = ecef_to_geodetic(sol.r_e[:3])
+    zwd = [saastamoinen_zenith_delays(lla.lat, lla.h, rh)[1] for rh in (0.5, 0.7)]
+    expect = (zwd[1] - zwd[0])[:, None] * tropo_mapping(geo.elevation)
+    np.testing.assert_allclose(t7 - t5, expect, rtol=1e-12, atol=1e-12)
+    assert np.all(expect[geo.elevation > 0.0] > 0.0)
+    assert _spp(st, relative_humidity=0.7, **KLOB).settings["relative_humidity"] == "0.7"
+    with pytest.raises(ValueError, match=r"`relative_humidity` in \[0, 1\], got 70"):
+        _spp(st, relative_humidity=70.0, **KLOB)
+    with pytest.raises(ValueError, match="relative_humidity"):
+        pseudorange_corrections(sol.r_e[:3], geo, troposphere="saastamoinen",
+                                relative_humidity=-0.1)
+
+
 def _rtklib_sigma(sol: PointSolutions, ionosphere: str) -> np.ndarray:
     """RTKLIB 2.4.2 p13's pseudorange variance (src/pntpos.c, rescode/varerr), per element [m].
 

@@ -783,6 +783,15 @@ def test_tight_measurement_options_and_messages(real_tight):
     assert m_if.corrections_m == pytest.approx(tropo[7, j], abs=1e-9)
     with pytest.raises(ValueError, match="apply_tgd"):
         build_measurements(obs, st.ephemerides, sol.r_e, ionosphere="iono-free", apply_tgd=True)
+    # the humidity of the troposphere model reaches the corrections as in single_point
+    tm_wet = build_measurements(obs, st.ephemerides, sol.r_e, troposphere="saastamoinen",
+                                elevation_mask_deg=10.0, relative_humidity=0.7)
+    _, tropo_wet = pseudorange_corrections(sol.r_e, geo, troposphere="saastamoinen",
+                                           relative_humidity=0.7)
+    m_wet = [m for m in tm_wet.by_epoch[7] if isinstance(m, Pseudorange)][0]
+    j = int(np.flatnonzero(obs.prn == m_wet.prn)[0])
+    assert m_wet.corrections_m == pytest.approx(tropo_wet[7, j], abs=1e-9)
+    assert tropo_wet[7, j] > tropo[7, j]  # more water vapour, more wet delay
     with pytest.raises(ValueError, match="klobuchar"):
         build_measurements(obs, st.ephemerides, sol.r_e, ionosphere="klobuchar")
     # the message of a pseudorange without the nominal clock: well formed, and it tells

@@ -614,6 +614,7 @@ def build_measurements(
     tropo_mapping: TropoMapping = "black_eisner",
     elevation_mask_deg: float | None = None,
     range_rate_light_time: bool = True,
+    relative_humidity: float = 0.5,
 ) -> TightMeasurements:
     """One :class:`Pseudorange` and one :class:`RangeRate` per observed satellite and epoch.
 
@@ -667,6 +668,9 @@ def build_measurements(
     range_rate_light_time : bool
         :attr:`RangeRate.light_time` of the range rates (False for range rates
         made without the light-time factor, e.g. by a simulator).
+    relative_humidity : float
+        Of the troposphere model's standard atmosphere, in [0, 1], as in
+        :func:`insgnss.gnss.spp.single_point`.
 
     Returns
     -------
@@ -732,7 +736,8 @@ def build_measurements(
                               apply_tgd=tgd)
         iono, tropo = pseudorange_corrections(
             r_geo, geo, ionosphere="klobuchar" if ionosphere == "klobuchar" else "none",
-            klobuchar=klobuchar, troposphere=troposphere, tropo_mapping=tropo_mapping)
+            klobuchar=klobuchar, troposphere=troposphere, tropo_mapping=tropo_mapping,
+            relative_humidity=relative_humidity)
         corr = iono + tropo
         sat_clk = C_LIGHT * geo.clock_bias_s
         sat_drift = C_LIGHT * geo.clock_drift_s_per_s
