@@ -22,6 +22,12 @@ station (exact increments plus the errors of ``TACTICAL``) and the clock started
 from the single-point solution: its position errors at the epochs after the
 first 5 minutes next to the single-point ones, and its velocity error.
 
+Two diagnostics of why raw-code iono-free stays near 3 m (``docs/real_gnss.md``):
+the solution with RTKLIB 2.4.2's own models (70 % humidity, ``1 / cos z``
+mapping, its variance model), which reproduces RTKLIB's figures at 0759; and the
+iono-free solution with the other station's per-satellite mean residuals taken
+out (the biases the two stations, 3.3 km apart, share).
+
 The last line is ``spp_horizontal_rms_m=<number>``: station 0759 with broadcast
 ionosphere and Saastamoinen on raw code.
 
@@ -38,8 +44,10 @@ import numpy as np
 from insgnss.earth import C_ne, ecef_to_geodetic
 from insgnss.ekf import InitialSigmas
 from insgnss.errors import NAV15
+from insgnss.gnss.atmosphere import IONO_FREE_GAIN_L1, IONO_FREE_GAIN_L2, iono_free
 from insgnss.gnss.observables import from_rinex
-from insgnss.gnss.spp import single_point
+from insgnss.gnss.satellites import C_LIGHT, pseudorange_model, signal_geometry
+from insgnss.gnss.spp import PointSolutions, pseudorange_corrections, single_point
 from insgnss.gnss.tight import TCXO, build_measurements, tight_filter
 from insgnss.imu import TACTICAL
 from insgnss.io.stations import GEONET_STATIONS, load_geonet
@@ -69,14 +77,7 @@ SIGMA_ZENITH_M = 0.5  #: pseudorange sigma at the zenith [m]
 MASK_DEG = 10.0  #: elevation mask [deg]
 
 
-def solve(station: str, ionosphere: str, troposphere: str,
-          smoothing_s: float | None) -> dict[str, Any]:
-    """One station, one set of corrections: the error statistics against the header position."""
-    st = load_geonet(station)
-    obs = from_rinex(st.obs, sigma_pr_m=SIGMA_ZENITH_M, smoothing_s=smoothing_s)
-    sol = single_point(obs, st.ephemerides, ionosphere=ionosphere,  # type: ignore[arg-type]
-                       klobuchar=st.klobuchar, troposphere=troposphere,  # type: ignore[arg-type]
-                       elevation_mask_deg=MASK_DEG, weighting="elevation", raim=True)
+def _scores(sol: PointSolutions, st: Any) -> dict[str, Any]:
     geo = ecef_to_geodetic(st.reference_r_e)
     err_n = (sol.r_e - st.reference_r_e) @ C_ne(geo.lat, geo.lon)
     ok = sol.valid_r
@@ -90,6 +91,89 @@ def solve(station: str, ionosphere: str, troposphere: str,
         "mean_satellites": float(sol.n_pr[ok].mean()),
         "median_hdop": float(np.median(sol.hdop[ok])),
     }
+
+
+def solve(station: str, ionosphere: str, troposphere: str,
+          smoothing_s: float | None) -> dict[str, Any]:
+    """One station, one set of corrections: the error statistics against the header position."""
+    st = load_geonet(station)
+    obs = from_rinex(st.obs, sigma_pr_m=SIGMA_ZENITH_M, smoothing_s=smoothing_s)
+    sol = single_point(obs, st.ephemerides, ionosphere=ionosphere,  # type: ignore[arg-type]
+                       klobuchar=st.klobuchar, troposphere=troposphere,  # type: ignore[arg-type]
+                       elevation_mask_deg=MASK_DEG, weighting="elevation", raim=True)
+    return _scores(sol, st)
+
+
+def rtklib_models(station: str, ionosphere: str) -> dict[str, Any]:
+    """The solution with RTKLIB 2.4.2 p13's models in place of the library's defaults.
+
+    From its source (``src/pntpos.c``, ``rtkcmn.c``): Saastamoinen at 70 %
+    humidity mapped with ``1 / cos z``; no RAIM; the variance of each pseudorange
+    ``100^2 (0.003^2 + 0.003^2 / sin E)`` (its b term over sin E), times 9 for
+    iono-free, plus the broadcast URA's (2.4 m: every SV accuracy in these files
+    is 0-2 m), the code bias term 0.3^2, the troposphere's ``(0.3 / (sin E +
+    0.1))^2`` and, with Klobuchar, ``(0.5 I)^2`` [m^2]; weights recomputed from
+    the elevations and delays of the previous solution (three passes).
+    """
+    st = load_geonet(station)
+    obs = from_rinex(st.obs, sigma_pr_m=SIGMA_ZENITH_M)
+    kw: dict[str, Any] = dict(ionosphere=ionosphere, klobuchar=st.klobuchar,
+                              troposphere="saastamoinen", tropo_mapping="cosecant",
+                              relative_humidity=0.7, elevation_mask_deg=MASK_DEG)
+    sol = single_point(obs, st.ephemerides, weighting="elevation", **kw)
+    iono_free_case = ionosphere == "iono-free"
+    gain = float(np.hypot(IONO_FREE_GAIN_L1, IONO_FREE_GAIN_L2)) if iono_free_case else 1.0
+    cols = np.isin(obs.prn, sol.prn)
+    for _ in range(3):
+        s = np.sin(sol.elevation)
+        var = 100.0**2 * (0.003**2 + 0.003**2 / s) * (9.0 if iono_free_case else 1.0)
+        var = var + 2.4**2 + 0.3**2 + (0.3 / (s + 0.1)) ** 2 + (0.5 * sol.iono_delay_m) ** 2
+        sig = obs.sigma_pr_m.copy()
+        sig[:, cols] = np.where(np.isfinite(var), np.sqrt(var), 1.0) / gain  # "given" x gain
+        sol = single_point(dataclasses.replace(obs, sigma_pr_m=sig), st.ephemerides,
+                           weighting="given", **kw)
+    return _scores(sol, st)
+
+
+def mean_residuals_at_truth(station: str) -> dict[int, float]:
+    """Each satellite's mean iono-free residual at the header position over the hour [m].
+
+    Pseudorange minus the modelled range, satellite clock and Saastamoinen delay,
+    the receiver clock taken out as the weighted mean of each epoch's residuals.
+    """
+    st = load_geonet(station)
+    obs = from_rinex(st.obs, sigma_pr_m=SIGMA_ZENITH_M)
+    sol = single_point(obs, st.ephemerides, ionosphere="iono-free", troposphere="saastamoinen",
+                       elevation_mask_deg=MASK_DEG, weighting="elevation",
+                       r0_e=st.reference_r_e)
+    r = np.broadcast_to(st.reference_r_e, (len(obs), 3))
+    cols = np.isin(obs.prn, sol.prn)
+    geo = signal_geometry(r, obs.tow - sol.clock_bias_m / C_LIGHT, st.ephemerides, sol.prn,
+                          apply_tgd=False)
+    _, tropo = pseudorange_corrections(r, geo, troposphere="saastamoinen")
+    assert obs.pseudorange_l2_m is not None
+    pr = iono_free(obs.pseudorange_m[:, cols], obs.pseudorange_l2_m[:, cols])
+    v = pr - pseudorange_model(r, np.zeros(len(obs)), geo) - tropo
+    w = np.where(sol.used, 1.0 / np.where(sol.used, sol.sigma_pr_m, 1.0) ** 2, 0.0)
+    v = v - (np.nan_to_num(v) * w).sum(axis=1, keepdims=True) / w.sum(axis=1, keepdims=True)
+    return {int(p): float(v[sol.used[:, j], j].mean()) for j, p in enumerate(sol.prn)
+            if sol.used[:, j].any()}
+
+
+def common_biases_removed(station: str, other: str) -> dict[str, Any]:
+    """Iono-free at ``station`` with ``other``'s per-satellite mean residuals taken out.
+
+    Not a single-point solution (it uses the other station's known position): a
+    measurement of how much of the error the two stations share.
+    """
+    st = load_geonet(station)
+    means = mean_residuals_at_truth(other)
+    obs = from_rinex(st.obs, sigma_pr_m=SIGMA_ZENITH_M)
+    bias = np.array([means.get(int(p), 0.0) for p in obs.prn])
+    obs = dataclasses.replace(obs, pseudorange_m=obs.pseudorange_m - bias / IONO_FREE_GAIN_L1)
+    sol = single_point(obs, st.ephemerides, ionosphere="iono-free", troposphere="saastamoinen",
+                       elevation_mask_deg=MASK_DEG, weighting="elevation", raim=True)
+    return _scores(sol, st)
 
 
 def tight(station: str, imu_rate_hz: float = 10.0, seed: int = 1) -> dict[str, Any]:
@@ -116,8 +200,8 @@ def tight(station: str, imu_rate_hz: float = 10.0, seed: int = 1) -> dict[str, A
                             **corr)  # type: ignore[arg-type]
     geo = ecef_to_geodetic(st.reference_r_e)
     C = C_ne(geo.lat, geo.lon)
-    traj = Trajectory.stationary(geo.lat, geo.lon, geo.h, float(t_rel[-1]) + 1.0,
-                                 yaw=np.radians(30.0))
+    traj = Trajectory.stationary(float(geo.lat), float(geo.lon), float(geo.h),
+                                 float(t_rel[-1]) + 1.0, yaw=np.radians(30.0))
     t_imu = np.arange(0.0, t_rel[-1] + 1.0 / imu_rate_hz + 1e-9, 1.0 / imu_rate_hz)
     inc = imu_increments(traj, t_imu)
     imu = corrupt_imu(inc.dtheta, inc.dv, t_imu, TACTICAL, rng=seed)
@@ -155,6 +239,8 @@ def main(verbose: bool = True) -> dict[str, Any]:
     -------
     dict
         ``results[station][label]`` (the statistics of :func:`solve`), ``rtklib_0759``,
+        ``rtklib_models[(station, ionosphere)]`` (:func:`rtklib_models`),
+        ``common_biases_removed[station]`` (:func:`common_biases_removed`), ``tight``,
         and ``spp_horizontal_rms_m`` (0759, Klobuchar + Saastamoinen, raw code).
     """
     results: dict[str, dict[str, dict[str, Any]]] = {}
@@ -163,6 +249,10 @@ def main(verbose: bool = True) -> dict[str, Any]:
                             for label, iono, tropo, sm in CASES}
     h = results["0759"]["klobuchar+saastamoinen"]["horizontal_rms_m"]
     tight_results = {station: tight(station) for station in GEONET_STATIONS}
+    rtk = {(station, iono): rtklib_models(station, iono) for station in GEONET_STATIONS
+           for iono in ("klobuchar", "iono-free")}
+    shared = {"0759": common_biases_removed("0759", "3040"),
+              "3040": common_biases_removed("3040", "0759")}
     if verbose:
         print(f"Single-point positioning, {MASK_DEG:g} deg mask, elevation weights "
               f"({SIGMA_ZENITH_M:g} m at the zenith), RAIM on; errors against the header "
@@ -180,6 +270,17 @@ def main(verbose: bool = True) -> dict[str, Any]:
         for label, (n, e, d, hr, d3) in RTKLIB_0759.items():
             print(f"{'RTKLIB':7s} {'0759 ' + label:40s} {n:7.2f} {e:7.2f} {d:7.2f} "
                   f"{hr:7.3f} {d3:7.3f}")
+        for (station, iono), r in rtk.items():
+            n, e, d = r["mean_ned_m"]
+            label = f"{iono}+saastamoinen, RTKLIB's models"
+            print(f"{station:7s} {label:40s} {n:7.2f} {e:7.2f} {d:7.2f} "
+                  f"{r['horizontal_rms_m']:7.3f} {r['rms_3d_m']:7.3f}")
+        for station, r in shared.items():
+            n, e, d = r["mean_ned_m"]
+            other = "3040" if station == "0759" else "0759"
+            label = f"iono-free, {other}'s satellite biases out"
+            print(f"{station:7s} {label:40s} {n:7.2f} {e:7.2f} {d:7.2f} "
+                  f"{r['horizontal_rms_m']:7.3f} {r['rms_3d_m']:7.3f}")
         print()
         print("Tightly coupled (tactical IMU simulated at rest, Klobuchar + Saastamoinen, range "
               "rates from the L1 phase), epochs after the first 5 min [m, m/s]")
@@ -193,6 +294,7 @@ def main(verbose: bool = True) -> dict[str, Any]:
                   f"{r['drift_increment_rms_mps']:7.3f}")
         print(f"spp_horizontal_rms_m={h:.3f}")
     return {"results": results, "tight": tight_results, "rtklib_0759": RTKLIB_0759,
+            "rtklib_models": rtk, "common_biases_removed": shared,
             "spp_horizontal_rms_m": h}
 
 
