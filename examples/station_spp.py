@@ -93,18 +93,24 @@ def _scores(sol: PointSolutions, st: Any) -> dict[str, Any]:
     }
 
 
-def solve(station: str, ionosphere: str, troposphere: str,
-          smoothing_s: float | None) -> dict[str, Any]:
-    """One station, one set of corrections: the error statistics against the header position."""
+def solve(station: str, ionosphere: str, troposphere: str, smoothing_s: float | None, *,
+          mask_deg: float = MASK_DEG, weighting: str = "elevation") -> dict[str, Any]:
+    """One station, one set of corrections: the error statistics against the header position.
+
+    ``mask_deg`` and ``weighting`` (of :func:`insgnss.gnss.spp.single_point`) are
+    the table's unless given (``docs/real_gnss.md`` compares others).
+    """
     st = load_geonet(station)
     obs = from_rinex(st.obs, sigma_pr_m=SIGMA_ZENITH_M, smoothing_s=smoothing_s)
     sol = single_point(obs, st.ephemerides, ionosphere=ionosphere,  # type: ignore[arg-type]
                        klobuchar=st.klobuchar, troposphere=troposphere,  # type: ignore[arg-type]
-                       elevation_mask_deg=MASK_DEG, weighting="elevation", raim=True)
+                       elevation_mask_deg=mask_deg, weighting=weighting,  # type: ignore[arg-type]
+                       raim=True)
     return _scores(sol, st)
 
 
-def rtklib_models(station: str, ionosphere: str) -> dict[str, Any]:
+def rtklib_models(station: str, ionosphere: str, *, tropo_mapping: str = "cosecant",
+                  relative_humidity: float = 0.7) -> dict[str, Any]:
     """The solution with RTKLIB 2.4.2 p13's models in place of the library's defaults.
 
     From its source (``src/pntpos.c``, ``rtkcmn.c``): Saastamoinen at 70 %
@@ -114,12 +120,15 @@ def rtklib_models(station: str, ionosphere: str) -> dict[str, Any]:
     is 0-2 m), the code bias term 0.3^2, the troposphere's ``(0.3 / (sin E +
     0.1))^2`` and, with Klobuchar, ``(0.5 I)^2`` [m^2]; weights recomputed from
     the elevations and delays of the previous solution (three passes).
+    ``tropo_mapping`` and ``relative_humidity`` put the library's troposphere
+    back in (``"black_eisner"``, 0.5) to separate the weights' share.
     """
     st = load_geonet(station)
     obs = from_rinex(st.obs, sigma_pr_m=SIGMA_ZENITH_M)
     kw: dict[str, Any] = dict(ionosphere=ionosphere, klobuchar=st.klobuchar,
-                              troposphere="saastamoinen", tropo_mapping="cosecant",
-                              relative_humidity=0.7, elevation_mask_deg=MASK_DEG)
+                              troposphere="saastamoinen", tropo_mapping=tropo_mapping,
+                              relative_humidity=relative_humidity,
+                              elevation_mask_deg=MASK_DEG)
     sol = single_point(obs, st.ephemerides, weighting="elevation", **kw)
     iono_free_case = ionosphere == "iono-free"
     gain = float(np.hypot(IONO_FREE_GAIN_L1, IONO_FREE_GAIN_L2)) if iono_free_case else 1.0
