@@ -435,7 +435,7 @@ def quat_rotate(q: NDArray, v: NDArray) -> NDArray:
 
 
 def quat_cumprod(q: NDArray, block: int | None = None) -> NDArray:
-    """Prefix products ``q[:, 0] * q[:, 1] * ... * q[:, k]`` for every k; (4, n) -> (4, n).
+    """Prefix (running) products of the quaternions ``q[:, :k + 1]`` for every k; (4, n) -> (4, n).
 
     The product is associative. Up to 4096 elements it is a doubling scan
     (``log2(n)`` vectorised products, O(n log n) work); longer series are

@@ -613,7 +613,7 @@ def write_imu_csv(
     dtheta_s : array_like, shape (n, 3), optional
         Angle increments over the interval ending at ``t`` [rad].
     comments : sequence of str
-        Lines written before the header, each prefixed by ``# ``.
+        Lines written before the header, each prefixed by ``#`` and a space.
 
     Examples
     --------

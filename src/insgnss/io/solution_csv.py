@@ -6,34 +6,34 @@ An empty cell is a missing value (NaN): the position may be missing only
 where ``q`` is 0, empty standard deviations are an unknown accuracy (NaN
 covariance), an empty correlation is 0.
 
-======================  ==========  ==============================================
-column                  required    meaning
-======================  ==========  ==============================================
-``t_gps_s``             yes         GPS time [s since 1980-01-06, no leap seconds]
-``lat_deg``             yes         WGS84 latitude [deg]
-``lon_deg``             yes         WGS84 longitude [deg]
-``h_m``                 yes         height above the WGS84 ellipsoid [m]
-``q``                   yes         quality flag 0..7 (:mod:`insgnss.io.solution`)
-``sd_n_m``, ``sd_e_m``,  yes        position standard deviations, north, east,
-``sd_d_m``                          down [m]
-``corr_ne``,            no (all     position correlation coefficients [-1, 1]
-``corr_ed``,            three)
+========================  ===========  ==============================================
+column                    required     meaning
+========================  ===========  ==============================================
+``t_gps_s``               yes          GPS time [s since 1980-01-06, no leap seconds]
+``lat_deg``               yes          WGS84 latitude [deg]
+``lon_deg``               yes          WGS84 longitude [deg]
+``h_m``                   yes          height above the WGS84 ellipsoid [m]
+``q``                     yes          quality flag 0..7 (:mod:`insgnss.io.solution`)
+``sd_n_m``, ``sd_e_m``,   yes          position standard deviations, north, east,
+``sd_d_m``                             down [m]
+``corr_ne``,              no (all      position correlation coefficients [-1, 1]
+``corr_ed``,              three)
 ``corr_dn``
-``ns``                  no          satellites used
-``vn_mps``, ``ve_mps``  no (both)   north and east velocity [m/s]
-``vd_mps``              no          down velocity [m/s]; without it the velocity
-                                    is horizontal only (``velocity_dims`` 2)
-``sd_vn_mps``,          no (with    velocity standard deviations [m/s]
-``sd_ve_mps``,          the
-``sd_vd_mps``           velocity)
-``corr_vne``,           no          velocity correlation coefficients
+``ns``                    no           satellites used
+``vn_mps``, ``ve_mps``    no (both)    north and east velocity [m/s]
+``vd_mps``                no           down velocity [m/s]; without it the velocity
+                                       is horizontal only (``velocity_dims`` 2)
+``sd_vn_mps``,            no (with     velocity standard deviations [m/s]
+``sd_ve_mps``,            the
+``sd_vd_mps``             velocity)
+``corr_vne``,             no           velocity correlation coefficients
 ``corr_ved``,
 ``corr_vdn``
-``course_deg``          no          course over ground, from true north [deg]
-``sd_course_deg``       no          its standard deviation [deg]
-``age_s``               no          age of differential corrections [s]
-``ratio``               no          ambiguity ratio test
-======================  ==========  ==============================================
+``course_deg``            no           course over ground, from true north [deg]
+``sd_course_deg``         no           its standard deviation [deg]
+``age_s``                 no           age of differential corrections [s]
+``ratio``                 no           ambiguity ratio test
+========================  ===========  ==============================================
 
 Any other column is an error (a misspelt unit would otherwise be ignored).
 The velocity standard deviations and correlations follow the velocity's

@@ -224,8 +224,8 @@ def nominal_constellation(
     and arguments of perigee spread by a golden-ratio sequence, clock offsets
     within +-0.1 ms, drifts within +-5e-12 s/s, T_GD within +-5 ns. With an
     ``rng`` those are drawn at random instead (e 0.001-0.015, inclination
-    55 +- 1 deg, node and slot jitter 0.5 deg, |af0| < 0.5 ms, |af1| < 1e-11,
-    |tgd| < 1e-8 s).
+    55 +- 1 deg, node and slot jitter 0.5 deg, ``|af0| < 0.5 ms``,
+    ``|af1| < 1e-11``, ``|tgd| < 1e-8 s``).
 
     Parameters
     ----------
