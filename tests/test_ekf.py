@@ -1,16 +1,18 @@
-"""Error-state EKF: Monte Carlo consistency, bias recovery, outages, modes, ZUPT,
-outliers, step == batch, bad input."""
+"""Error-state EKF: Monte Carlo consistency (through insgnss.workflows.montecarlo), bias
+recovery, outages, modes, ZUPT, outliers, step == batch, bad input."""
 
 from __future__ import annotations
 
 import dataclasses
+from concurrent.futures import ProcessPoolExecutor
+from functools import partial
 from typing import ClassVar
 
 import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from _mc import OUTAGE, consistency, is_consistent, one_run
+from _mc import OUTAGE, make_case, study
 from insgnss import earth, ekf
 from insgnss.attitude import dcm_to_rotvec
 from insgnss.errors import NAV15, NAV21
@@ -30,6 +32,7 @@ from insgnss.sim.imu_errors import corrupt_imu
 from insgnss.sim.scenarios import car_drive
 from insgnss.sim.trajectory import Trajectory, accelerate, cruise, imu_increments, turn
 from insgnss.strapdown import NavState
+from insgnss.workflows import montecarlo
 
 # The Monte Carlo truth IMU is TACTICAL with its turn-on biases, and the filter carries
 # them as random constants (NAV21 = NAV15 + da0_p, dw0_p), so that its model is the
@@ -49,21 +52,36 @@ def _scaled(spec, q):
 
 
 @pytest.fixture(scope="module")
-def mc_runs():
-    return [one_run(seed, IMU, layout=LAYOUT) for seed in range(N_RUNS)]
+def pool():
+    """Two worker processes for the studies (the numbers do not depend on where runs
+    run: tests/test_montecarlo.py compares serial, process and dask runs bit for bit)."""
+    with ProcessPoolExecutor(2) as ex:
+        yield ex
+
+
+@pytest.fixture(scope="module")
+def mc(pool):
+    """The 30-run study through the public workflow, runs seeded default_rng(0..29)."""
+    return study(N_RUNS, executor=pool, imu=IMU, layout="NAV21")
 
 
 @pytest.mark.slow
-def test_monte_carlo_consistency(mc_runs):
+def test_monte_carlo_consistency(mc):
     """ANEES of position, velocity, attitude in the two-sided 95 % chi-square interval
     (30 runs x 5 checkpoints 60 s apart); RMS(error/sigma) of each of the 15 states in
-    [0.7, 1.3]."""
-    c = consistency(mc_runs, check_every_s=60.0)
+    [0.7, 1.3]. And the NEES of all 15 scored states together, cross-covariances
+    included, in its interval (measured 15.71 in [14.14, 15.89]): the sign convention
+    of the scores (sensor errors true minus estimated) is the filter's; with the
+    opposite sign one run measured 67."""
+    assert not mc.failures, [str(f) for f in mc.failures]
+    c = mc.consistency(check_every_s=60.0)
+    assert c.check_times.tolist() == [60.0, 120.0, 180.0, 240.0, 300.0]
     for b in ("dx_e", "dv_e", "psi_e"):
-        lo, hi = c["interval"][b]
-        assert lo <= c["anees"][b] <= hi, (b, c["anees"][b], (lo, hi))
-    assert np.all((c["rms_ratio"] >= 0.7) & (c["rms_ratio"] <= 1.3)), c["rms_ratio"]
-    assert is_consistent(c)
+        lo, hi = c.interval[b]
+        assert lo <= c.anees[b] <= hi, (b, c.anees[b], (lo, hi))
+    assert np.all((c.rms_ratio >= 0.7) & (c.rms_ratio <= 1.3)), c.rms_ratio
+    assert c.consistent
+    assert c.inside("all"), (c.anees["all"], c.interval["all"])
 
 
 @pytest.mark.parametrize(
@@ -76,57 +94,53 @@ def test_monte_carlo_consistency(mc_runs):
     ],
 )
 @pytest.mark.slow
-def test_consistency_check_fails_for_mistuned_filter(kind, kwargs):
+def test_consistency_check_fails_for_mistuned_filter(pool, kind, kwargs):
     """The check above has teeth: a filter whose Q or R is off by 10 fails it
     (measured ANEES 0.5-2.5 or 6-80 against the interval [2.6, 3.4])."""
-    runs = [one_run(seed, IMU, layout=LAYOUT, **kwargs) for seed in range(10)]
-    assert not is_consistent(consistency(runs, check_every_s=60.0)), kind
+    res = study(10, executor=pool, imu=IMU, layout="NAV21", **kwargs)
+    assert len(res.runs) == 10
+    assert not res.consistency(check_every_s=60.0).consistent, kind
 
 
 @pytest.mark.slow
-def test_biases_recovered(mc_runs):
+def test_biases_recovered(mc):
     """Final bias errors within 3 sigma (at least 95 % of runs x axes), and the sigma
     shrinks below a fraction of the prior: accelerometers 0.3, horizontal gyros 0.5,
     vertical gyro 0.75 (measured with NAV21, sigma of the total bias: 0.12/0.12/0.03 and
     0.31/0.28/0.56 in this 300 s drive: the vertical gyro bias is seen only through the
     heading's effect on the horizontal accelerations)."""
-    sensors = np.r_[NAV15["da_p"], NAV15["dw_p"]]  # Run.err and Run.P are in NAV15 order
-    z = np.array([r.err[-1, sensors] / np.sqrt(np.diag(r.P[-1]))[sensors] for r in mc_runs])
+    lay = mc.layout  # the scored states, NAV15 order
+    assert lay == NAV15
+    sensors = np.r_[lay["da_p"], lay["dw_p"]]
+    err, sig = mc.stacked("err"), mc.stacked("sigma")
+    z = err[:, -1, sensors] / sig[:, -1, sensors]
     assert np.mean(np.abs(z) < 3.0) >= 0.95
-    for r in mc_runs[:5]:
-        sig = np.sqrt(np.diagonal(r.P, axis1=1, axis2=2))
-        ratio = sig[-1] / sig[0]
-        assert np.all(ratio[NAV15["da_p"]] < 0.3), ratio
-        assert np.all(ratio[NAV15["dw_p"]][:2] < 0.5), ratio
-        assert ratio[NAV15["dw_p"]][2] < 0.75, ratio
+    for s in sig[:5]:
+        ratio = s[-1] / s[0]
+        assert np.all(ratio[lay["da_p"]] < 0.3), ratio
+        assert np.all(ratio[lay["dw_p"]][:2] < 0.5), ratio
+        assert ratio[lay["dw_p"]][2] < 0.75, ratio
 
 
 @pytest.mark.slow
-def test_outage_inside_three_sigma(mc_runs):
+def test_outage_inside_three_sigma(mc):
     """During the 60 s outage the NED position error stays inside +-3 sigma (every
     epoch, every axis) in at least 95 % of the runs."""
-    inside_ok = []
-    for r in mc_runs:
-        sel = (r.t >= OUTAGE[0]) & (r.t <= OUTAGE[1])
-        pos = NAV15["dx_e"]
-        en = np.einsum("nji,nj->ni", r.C_ne[sel], r.err[sel, pos])
-        Pn = np.einsum("nji,njk,nkl->nil", r.C_ne[sel], r.P[sel, pos, pos], r.C_ne[sel])
-        sn = np.sqrt(np.diagonal(Pn, axis1=1, axis2=2))
-        inside_ok.append(bool(np.all(np.abs(en) <= 3.0 * sn)))
-    assert np.mean(inside_ok) >= 0.95
+    env = mc.envelope(OUTAGE, "dx_e", frame="ned")
+    assert env.t[0] == OUTAGE[0] and env.t[-1] == OUTAGE[1]
+    assert env.runs[2] >= 0.95, env.runs
     # and the outage is a real test: sigma grows well beyond the GNSS level
-    r = mc_runs[0]
-    sel = (r.t >= OUTAGE[0]) & (r.t <= OUTAGE[1])
-    x0 = NAV15.index("dx_e", 0)
-    assert np.sqrt(r.P[sel][-1, x0, x0]) > 3 * np.sqrt(r.P[sel][0, x0, x0])
+    sel = (mc.t >= OUTAGE[0]) & (mc.t <= OUTAGE[1])
+    sig_x = mc.stacked("sigma")[0, sel, NAV15.index("dx_e", 0)]
+    assert sig_x[-1] > 3 * sig_x[0]
 
 
 @pytest.mark.slow
-def test_innovations_consistent(mc_runs):
+def test_innovations_consistent(mc):
     """NIS of the position and velocity updates average to their dimension (3)."""
-    nis = {k: np.concatenate([r.result.innovations[k].nis for r in mc_runs])
-           for k in ("gnss_pos", "gnss_vel")}
-    for k, v in nis.items():
+    for k in ("gnss_pos", "gnss_vel"):
+        v = mc.nis(k)
+        assert v.size == 30 * 239  # 300 epochs, 61 of them (150 ... 210 s) in the outage
         # mean of ~7000 chi2(3) samples (correlated in time): +-0.15 is > 4 sigma
         assert abs(v.mean() - 3.0) < 0.3, (k, v.mean())
 
@@ -222,8 +236,8 @@ def test_outliers_rejected():
     """5 % of GNSS position epochs displaced by 50 m: all rejected by the gate, and the
     position RMS stays within 10 % of the clean run."""
     rng = np.random.default_rng(21)
-    base = one_run(5, IMU, outage=False, layout=LAYOUT)
-    clean = base.result
+    _, clean = montecarlo.one_run(partial(make_case, imu=IMU, outage=False, layout="NAV21"), 5,
+                                  keep_result=True)
     # rebuild the same run with outliers: reuse one_run's machinery via its measurements
     from _mc import INITIAL, LEVER, SIG_R, SIG_V, trajectory_and_exact
 

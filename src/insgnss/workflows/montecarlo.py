@@ -231,10 +231,8 @@ class RunRecord:
         Start of the run (the scenario's ``truth0.t``) [s].
     t : ndarray, shape (m,)
         Record times kept [s].
-    layout : StateLayout
-        The scored states (``NAV15`` order: ``dx_e, dv_e, psi_e, da_p, dw_p``;
-        the navigation blocks only when the filter has no sensor states or the
-        scenario no sensor truth).
+    blocks : tuple of (str, int)
+        The scored states (:attr:`layout`; kept as plain pairs, which pickle).
     filter : Scores
         The filter's posterior at the records.
     smoother : Scores or None
@@ -249,12 +247,19 @@ class RunRecord:
     seed: np.random.SeedSequence
     t0: float
     t: NDArray[np.float64]
-    layout: StateLayout
+    blocks: tuple[tuple[str, int], ...]
     filter: Scores
     smoother: Scores | None
     nis: dict[str, NisRecord]
     wall_s: float = float("nan")
     cpu_s: float = float("nan")
+
+    @property
+    def layout(self) -> StateLayout:
+        """The scored states (``NAV15`` order: ``dx_e, dv_e, psi_e, da_p, dw_p``; the
+        navigation blocks only when the filter has no sensor states or the scenario
+        no sensor truth)."""
+        return StateLayout(self.blocks)
 
     def scores(self, solution: str = "filter") -> Scores:
         """The filter's or the smoother's scores."""
@@ -443,7 +448,7 @@ def one_run(
     nis = {k: NisRecord(rec.t.copy(), rec.nis.copy(), rec.accepted.copy(),
                         int(rec.nu.shape[1]) if rec.nu.ndim == 2 else 1)
            for k, rec in res.innovations.items()}
-    record = RunRecord(index, ss, t0, tt.copy(), scored, f_scores, s_scores, nis)
+    record = RunRecord(index, ss, t0, tt.copy(), scored.blocks, f_scores, s_scores, nis)
     return (record, res) if keep_result else record
 
 
