@@ -307,8 +307,8 @@ class CarrierLoop:
     Examples
     --------
     >>> loop = CarrierLoop(np.zeros(2), 10.0, 2.0, pll_order=3, T_s=0.02)
-    >>> loop.update(np.zeros(2), np.array([1.0, -1.0])).round(3).tolist()
-    [0.112, -0.112]
+    >>> loop.update(np.zeros(2), np.array([1.0, -1.0])).round(4).tolist()
+    [0.1083, -0.1083]
     """
 
     def __init__(self, f0_hz: ArrayLike, pll_bandwidth_hz: float, fll_bandwidth_hz: float,
@@ -325,9 +325,17 @@ class CarrierLoop:
         self.a = np.zeros_like(self.w)
 
     def update(self, phase_err_rad: NDArray, freq_err_hz: NDArray,
-               f_aid_hz: NDArray | float = 0.0) -> NDArray[np.float64]:
-        """One loop update; returns the NCO frequency for the next interval [Hz]."""
+               f_aid_hz: NDArray | float = 0.0,
+               fll_on: NDArray | None = None) -> NDArray[np.float64]:
+        """One loop update; returns the NCO frequency for the next interval [Hz].
+
+        ``fll_on`` (bool per channel, default all): where False the FLL input is
+        ignored (a pure PLL once phase lock is declared, as receivers switch the
+        FLL assist off in phase lock: its frequency noise would otherwise
+        dominate the phase jitter)."""
         e = phase_err_rad / (2.0 * np.pi)
+        if fll_on is not None:
+            freq_err_hz = np.where(fll_on, freq_err_hz, 0.0)
         T, wp, wf = self.T, self.w0p, self.w0f
         if self.order == 3:
             self.a = self.a + T * (wp**3 * e + wf**2 * freq_err_hz)

@@ -118,7 +118,7 @@ class LoopSettings:
     """
 
     dll_bandwidth_hz: float = 1.0
-    pll_bandwidth_hz: float = 10.0
+    pll_bandwidth_hz: float = 6.0
     fll_bandwidth_hz: float = 4.0
     pll_order: int = 3
 
@@ -919,6 +919,10 @@ def run_tracking(
     est = Cn0Estimator(m, T, tau_s=cfg.cn0_tau_s, cn0_init_dbhz=float(scenario.cn0_dbhz[0].max()))
     locked = np.ones(m, dtype=bool)
     alive = np.ones(m, dtype=bool)
+    nb_i = np.zeros(m)  # narrowband prompt I, Q (data bit removed) for the phase lock indicator
+    nb_q = np.zeros(m)
+    a_nb = min(1.0, T / 0.2)
+    fll_on = np.ones(m, dtype=bool)
     s_code = CA_CHIP_M * math.sqrt(1.0)
     out = {k: np.full((n, m), np.nan) for k in ("cn0e", "code", "freq", "phase", "disc")}
     det = np.zeros((n, m), dtype=bool)
@@ -969,9 +973,16 @@ def run_tracking(
         v_rate = (lam * lam) * frequency_discriminator_variance(c_hat, T)
         use = locked & alive
         # ---- method updates, NCOs for interval k + 1
+        if carrier is not None:
+            sg = np.where(acc.prompt.real >= 0.0, 1.0, -1.0)
+            nb_i += a_nb * (acc.prompt.real * sg - nb_i)
+            nb_q += a_nb * (acc.prompt.imag * sg - nb_q)
+            phase_locked = cfg.lock.phase_lock(phase_lock_indicator(nb_i, nb_q), locked)
+            fll_on = ~phase_locked if loops.pll_bandwidth_hz > 0 else np.ones(m, dtype=bool)
         if method == "scalar":
             assert carrier is not None
-            f_nco = carrier.update(costas_discriminator(acc.prompt), fdisc_mps / lam)
+            f_nco = carrier.update(costas_discriminator(acc.prompt), fdisc_mps / lam,
+                                   fll_on=fll_on)
             rho_c = rho_c + T * rate_c
             rate_car = lam * f_nco
             rate_c = rate_car + 4.0 * B_dll * disc_m
@@ -1025,7 +1036,7 @@ def run_tracking(
                 assert carrier is not None
                 _, rate_aid, *_ = kf.signals(tuple(a[k + 1] for a in sat_arrays))
                 f_nco = carrier.update(costas_discriminator(acc.prompt), fdisc_mps / lam,
-                                       rate_aid / lam)
+                                       rate_aid / lam, fll_on=fll_on)
                 rho_c = rho_c + T * rate_c
                 rate_car = lam * f_nco
                 rate_c = rate_car + 4.0 * B_dll * disc_m
