@@ -776,6 +776,9 @@ class TrackingRun:
         Channel still running (scalar, tight: not yet dropped).
     code_lock : ndarray of bool, shape (n, m)
         Alive and ``|code_error| < code_lock_chips``.
+    nees : ndarray, shape (n,)
+        Normalised estimation error squared of the filter's position and velocity
+        at ``t`` (6 degrees of freedom; NaN for scalar).
     pos_error_e : ndarray, shape (n, 3)
         Navigation position minus true antenna position at ``t`` [m] (scalar: a
         1 Hz least-squares fix from the code NCOs' pseudoranges, NaN in between).
@@ -796,6 +799,7 @@ class TrackingRun:
     detector_lock: NDArray[np.bool_]
     alive: NDArray[np.bool_]
     code_lock: NDArray[np.bool_]
+    nees: NDArray[np.float64]
     pos_error_e: NDArray[np.float64]
     runtime_s: float
     cpu_s: float
@@ -931,6 +935,8 @@ def run_tracking(
     ls_r: NDArray | None = None
     ls_b = b0
     gate2 = cfg.gate_sigma**2
+    r_true_mid, v_true_mid = antenna_kinematics(scenario.trajectory, scenario.t_mid, np.zeros(3))
+    nees = np.full(n, np.nan)
     per_second = max(1, int(round(1.0 / T)))
     t_wall, t_cpu = time.perf_counter(), time.process_time()
     normals = gen.standard_normal((n, m, 2, 2, 3))
@@ -949,7 +955,7 @@ def run_tracking(
         dphase = rho_t[k + 1] - rho_t[k]
         dtau_m = 0.5 * (rho_t[k] + rho_t[k + 1]) - (rho_c + 0.5 * T * rate_c)
         df_hz = (dphase / T - rate_car) / lam
-        acc = bank.accumulate(dtau_m / CA_CHIP_M, df_hz, (2.0 * np.pi / lam) * e_car,
+        acc = bank.accumulate(dtau_m / CA_CHIP_M, df_hz, np.asarray((2.0 * np.pi / lam) * e_car),
                               scenario.cn0_dbhz[k], scenario.bits[k], None, normals[k])
         e_mid = e_car + 0.5 * (dphase - rate_car * T)
         e_car = e_car + dphase - rate_car * T
@@ -1030,7 +1036,10 @@ def run_tracking(
                 assert vf is not None
                 vf.update(nu, H, R)
         if kf is not None:
-            nav_mid[k] = kf.estimate()[0]
+            r_hat, v_hat, _, _ = kf.estimate()
+            nav_mid[k] = r_hat
+            err = np.concatenate([r_hat - r_true_mid[k], v_hat - v_true_mid[k]])
+            nees[k] = err @ np.linalg.solve(kf.P[:6, :6], err)
             kf.step()  # to the end of the interval
             if method == "tight":
                 assert carrier is not None
@@ -1043,18 +1052,20 @@ def run_tracking(
         else:
             assert vf is not None
             nav_mid[k] = vf.x[0:3]
+            err = np.concatenate([vf.x[0:3] - r_true_mid[k], vf.x[3:6] - v_true_mid[k]])
+            nees[k] = err @ np.linalg.solve(vf.P[:6, :6], err)
             vf.predict(0.5 * T)
     runtime = time.perf_counter() - t_wall
     cpu = time.process_time() - t_cpu
     t_mid = scenario.t_mid
-    r_true, _ = antenna_kinematics(scenario.trajectory, t_mid, np.zeros(3))
     ph = 2.0 * np.pi * out["phase"] / lam
     lock = alv & (np.abs(out["code"]) < cfg.code_lock_chips * CA_CHIP_M)
     return TrackingRun(method=method, t=t_mid, cn0_dbhz=scenario.cn0_dbhz,
                        cn0_est_dbhz=10.0 * np.log10(out["cn0e"]), code_error_m=out["code"],
                        freq_error_hz=out["freq"], phase_error_rad=(ph + np.pi / 2) % np.pi
                        - np.pi / 2, code_disc_m=out["disc"], detector_lock=det, alive=alv,
-                       code_lock=lock, pos_error_e=nav_mid - r_true, runtime_s=runtime,
+                       code_lock=lock, nees=nees, pos_error_e=nav_mid - r_true_mid,
+                       runtime_s=runtime,
                        cpu_s=cpu)
 
 
