@@ -1,7 +1,11 @@
 """Plots of filter results (matplotlib, imported only when a plot is made).
 
-Every function returns the :class:`matplotlib.figure.Figure` it drew and
-shows nothing; save it with ``fig.savefig(path)``. The functions only read
+Without ``ax`` every function draws a new :class:`matplotlib.figure.Figure`
+(pyplot-free: no window, no global figure registry), returns it and shows
+nothing; save it with ``fig.savefig(path)``. With ``ax=`` (a user's own axes, e.g.
+from ``plt.subplots``) it draws into those axes and returns the artists it made,
+a dict of name to artist (or list of artists), for the user to restyle. The
+functions only read
 results (:class:`insgnss.ekf.FilterResult`, :class:`insgnss.strapdown.NavSeries`)
 and the error series of :mod:`insgnss.analysis.report`.
 
@@ -16,7 +20,7 @@ and the error series of :mod:`insgnss.analysis.report`.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, overload
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,9 +36,14 @@ from .report import (
 )
 
 if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
+#: what a plot function returns when it drew into the caller's axes: name -> artist(s)
+Artists = dict[str, Any]
+
 __all__ = [
+    "Artists",
     "local_ned",
     "plot_trajectory",
     "plot_errors",
@@ -83,11 +92,21 @@ def _outages(result: Any, outages: Sequence[tuple[float, float]] | None) -> list
     return [(float(a), float(b)) for a, b in outages]
 
 
+@overload
+def plot_trajectory(result: Any, truth: NavSeries | Any = ...,
+                    outages: Sequence[tuple[float, float]] | None = ..., *,
+                    ax: None = ...) -> Figure: ...
+@overload
+def plot_trajectory(result: Any, truth: NavSeries | Any = ...,
+                    outages: Sequence[tuple[float, float]] | None = ..., *,
+                    ax: Axes) -> Artists: ...
 def plot_trajectory(
     result: Any,
     truth: NavSeries | Any = None,
     outages: Sequence[tuple[float, float]] | None = None,
-) -> Figure:
+    *,
+    ax: Axes | None = None,
+) -> Figure | Artists:
     """North/east track in metres from the start, outages marked.
 
     Parameters
@@ -99,41 +118,51 @@ def plot_trajectory(
     outages : sequence of (start, end), optional
         GNSS outage windows [s]; default ``result.outages``. The solution is drawn
         thick and red inside them, with the end of each outage marked.
+    ax : matplotlib.axes.Axes, optional
+        Draw into these axes instead of a new figure.
 
     Returns
     -------
-    matplotlib.figure.Figure
-        One axes, equal aspect.
+    matplotlib.figure.Figure or dict
+        Without ``ax``: a new figure, one axes, equal aspect. With ``ax``: the
+        artists, ``"solution"`` (Line2D), ``"truth"`` (Line2D, if drawn),
+        ``"outages"`` (list of Line2D), ``"start"`` (Line2D).
     """
     nav = as_nav_series(result, "result")
     windows = _outages(result, outages)
     r0 = nav.r_e[0]
     d = local_ned(nav.r_e, r0)
-    fig = _figure(figsize=(7.0, 6.0), layout="constrained")
-    ax = fig.add_subplot()
+    fig = None
+    if ax is None:
+        fig = _figure(figsize=(7.0, 6.0), layout="constrained")
+        ax = fig.add_subplot()
+    art: Artists = {"outages": []}
     if truth is not None:
         ref = reference_series(truth, nav.t)
         dt = local_ned(ref.r_e, r0)
-        ax.plot(dt[:, 1], dt[:, 0], color="0.6", lw=3.0, label="truth", zorder=1)
-    ax.plot(d[:, 1], d[:, 0], color="C0", lw=1.2, label="solution", zorder=2)
+        (art["truth"],) = ax.plot(dt[:, 1], dt[:, 0], color="0.6", lw=3.0, label="truth",
+                                  zorder=1)
+    (art["solution"],) = ax.plot(d[:, 1], d[:, 0], color="C0", lw=1.2, label="solution",
+                                 zorder=2)
     for j, (a, b) in enumerate(windows):
         m = (nav.t >= a) & (nav.t <= b)
         if not np.any(m):
             continue
-        ax.plot(d[m, 1], d[m, 0], color="C3", lw=2.5, zorder=3,
-                label="GNSS outage" if j == 0 else None)
+        art["outages"] += ax.plot(d[m, 1], d[m, 0], color="C3", lw=2.5, zorder=3,
+                                  label="GNSS outage" if j == 0 else None)
         k = np.flatnonzero(m)[-1]
         ax.plot(d[k, 1], d[k, 0], "x", color="C3", ms=8, zorder=4)
         ax.annotate(f"{a:.0f}-{b:.0f} s", (d[k, 1], d[k, 0]), textcoords="offset points",
                     xytext=(5, 5), fontsize=8, color="C3")
-    ax.plot(d[0, 1], d[0, 0], "o", color="k", ms=5, label="start", zorder=4)
+    (art["start"],) = ax.plot(d[0, 1], d[0, 0], "o", color="k", ms=5, label="start",
+                              zorder=4)
     ax.set_xlabel("east [m]")
     ax.set_ylabel("north [m]")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     ax.set_title("Track (north/east from the start)")
-    return fig
+    return art if fig is None else fig
 
 
 def _robust_limit(*arrays: NDArray, q: float = 99.5) -> float:
@@ -161,18 +190,32 @@ def _break_gaps(t: NDArray, y: NDArray, factor: float = 5.0) -> tuple[NDArray, N
     return t2, y2
 
 
-def _shade(ax: Any, windows: Sequence[tuple[float, float]]) -> None:
-    for a, b in windows:
-        ax.axvspan(a, b, color="C3", alpha=0.12, lw=0)
+def _shade(ax: Any, windows: Sequence[tuple[float, float]]) -> list:
+    return [ax.axvspan(a, b, color="C3", alpha=0.12, lw=0) for a, b in windows]
 
 
+_QUANTITIES = ("position", "velocity", "attitude")
+
+
+@overload
+def plot_errors(result: Any, truth: NavSeries | Any,
+                outages: Sequence[tuple[float, float]] | None = ..., *,
+                errors: NavigationErrors | None = ..., ax: None = ...,
+                panels: Sequence[tuple[str, str]] | None = ...) -> Figure: ...
+@overload
+def plot_errors(result: Any, truth: NavSeries | Any,
+                outages: Sequence[tuple[float, float]] | None = ..., *,
+                errors: NavigationErrors | None = ..., ax: Any,
+                panels: Sequence[tuple[str, str]] | None = ...) -> Artists: ...
 def plot_errors(
     result: Any,
     truth: NavSeries | Any,
     outages: Sequence[tuple[float, float]] | None = None,
     *,
     errors: NavigationErrors | None = None,
-) -> Figure:
+    ax: Any = None,
+    panels: Sequence[tuple[str, str]] | None = None,
+) -> Figure | Artists:
     """NED position, velocity and attitude errors with +-3 sigma envelopes.
 
     A 3 x 3 grid: rows position [m], velocity [m/s], attitude [deg] (the
@@ -193,39 +236,76 @@ def plot_errors(
         Windows shaded in every panel; default ``result.outages``.
     errors : NavigationErrors, optional
         Precomputed errors of ``result.nav`` (skips the comparison).
+    ax : matplotlib.axes.Axes or array of Axes, optional
+        Draw into these axes instead of a new figure: one per panel, in the
+        order of ``panels`` (any array shape; a single Axes for one panel).
+    panels : sequence of (str, str), optional
+        The panels to draw, (quantity, axis) with quantity ``"position"``,
+        ``"velocity"`` or ``"attitude"`` and axis ``"north"``, ``"east"`` or
+        ``"down"``; default all nine, row by row.
 
     Returns
     -------
-    matplotlib.figure.Figure
-        Nine axes.
+    matplotlib.figure.Figure or dict
+        Without ``ax``: a new figure, the nine panels as a 3 x 3 grid (or the
+        chosen panels in a column). With ``ax``: for each panel ``"quantity
+        axis"`` (e.g. ``"position north"``) a dict with ``"error"`` (Line2D),
+        ``"envelope"`` (the +-3 sigma band, PolyCollection) and ``"outages"``
+        (the shaded windows).
     """
+    chosen = [(q, a) for q in _QUANTITIES for a in _AXES] if panels is None else list(panels)
+    for q, a in chosen:
+        if q not in _QUANTITIES or a not in _AXES:
+            raise ValueError(f"Expected each panel to be (quantity, axis) with quantity in "
+                             f"{_QUANTITIES} and axis in {_AXES}, got {(q, a)!r}")
+    fig = None
+    if ax is None:
+        grid = panels is None
+        fig = _figure(figsize=(12.0, 8.0) if grid else (8.0, 2.6 * len(chosen) + 0.6),
+                      layout="constrained")
+        axes = np.asarray(fig.subplots(3, 3, sharex=True) if grid else
+                          fig.subplots(len(chosen), 1, sharex=True, squeeze=False))
+    else:
+        axes = np.asarray(ax, dtype=object)
+    flat = axes.ravel()
+    if flat.size != len(chosen):
+        raise ValueError(f"Expected `ax` to hold one Axes per panel ({len(chosen)}), "
+                         f"got {flat.size}")
     windows = _outages(result, outages)
     err = navigation_errors(result, truth) if errors is None else errors
     ts, sp, sv, sa = sigma_ned(result)
-    rows = [
-        ("position [m]", err.pos_err_n, sp, 1.0),
-        ("velocity [m/s]", err.vel_err_n, sv, 1.0),
-        ("attitude psi [deg]", err.att_err_n, sa, np.degrees(1.0)),
-    ]
-    fig = _figure(figsize=(12.0, 8.0), layout="constrained")
-    axes = fig.subplots(3, 3, sharex=True)
-    for i, (label, e, s, scale) in enumerate(rows):
-        for j in range(3):
-            ax = axes[i, j]
-            _shade(ax, windows)
-            ax.fill_between(ts, -3 * scale * s[:, j], 3 * scale * s[:, j], color="C1",
-                            alpha=0.25, lw=0, label="+-3 sigma")
-            ax.plot(err.t, scale * e[:, j], color="C0", lw=0.8, label="error")
-            lim = scale * _robust_limit(e[:, j], 3.0 * s[:, j])
-            ax.set_ylim(-lim, lim)
-            ax.grid(True, alpha=0.3)
-            if i == 0:
-                ax.set_title(_AXES[j])
-            if j == 0:
-                ax.set_ylabel(label)
-            if i == 2:
-                ax.set_xlabel("t [s]")
-    axes[0, 0].legend(loc="upper left", fontsize=8)
+    rows = {
+        "position": ("position [m]", err.pos_err_n, sp, 1.0),
+        "velocity": ("velocity [m/s]", err.vel_err_n, sv, 1.0),
+        "attitude": ("attitude psi [deg]", err.att_err_n, sa, np.degrees(1.0)),
+    }
+    art: Artists = {}
+    for k, (q, a) in enumerate(chosen):
+        label, e, s, scale = rows[q]
+        j = _AXES.index(a)
+        axk = flat[k]
+        shaded = _shade(axk, windows)
+        band = axk.fill_between(ts, -3 * scale * s[:, j], 3 * scale * s[:, j], color="C1",
+                                alpha=0.25, lw=0, label="+-3 sigma")
+        (line,) = axk.plot(err.t, scale * e[:, j], color="C0", lw=0.8, label="error")
+        art[f"{q} {a}"] = {"error": line, "envelope": band, "outages": shaded}
+        lim = scale * _robust_limit(e[:, j], 3.0 * s[:, j])
+        axk.set_ylim(-lim, lim)
+        axk.grid(True, alpha=0.3)
+        if panels is None and axes.shape == (3, 3):
+            if q == "position":
+                axk.set_title(a)
+            if a == "north":
+                axk.set_ylabel(label)
+            if q == "attitude":
+                axk.set_xlabel("t [s]")
+        else:
+            axk.set_ylabel(f"{a} {label}")
+            if k == len(chosen) - 1:
+                axk.set_xlabel("t [s]")
+    flat[0].legend(loc="upper left", fontsize=8)
+    if fig is None:
+        return art
     fig.suptitle("Errors against the reference (computed minus true)")
     return fig
 
@@ -237,7 +317,14 @@ def _c_ne_at(result: Any, t: NDArray) -> NDArray:
     return sol.C_ne[k]
 
 
-def plot_innovations(result: Any) -> Figure:
+@overload
+def plot_innovations(result: Any, kinds: Sequence[str] | None = ..., *,
+                     ax: None = ...) -> Figure: ...
+@overload
+def plot_innovations(result: Any, kinds: Sequence[str] | None = ..., *,
+                     ax: Any) -> Artists: ...
+def plot_innovations(result: Any, kinds: Sequence[str] | None = None, *,
+                     ax: Any = None) -> Figure | Artists:
     """Innovations of each measurement kind with their +-sqrt(S) bounds.
 
     One axes per kind (in the order of ``result.innovations``), one colour per
@@ -247,18 +334,42 @@ def plot_innovations(result: Any) -> Figure:
     ZUPT, known points) are rotated into NED at the solution's position
     (``C_ne^T nu``, ``C_ne^T S C_ne``), so their components read north, east, down.
 
+    Parameters
+    ----------
+    result : FilterResult
+    kinds : sequence of str, optional
+        The measurement kinds to draw, default all of ``result.innovations``.
+    ax : matplotlib.axes.Axes or sequence of Axes, optional
+        Draw into these axes (one per kind) instead of a new figure.
+
     Returns
     -------
-    matplotlib.figure.Figure
-        ``len(result.innovations)`` axes (one, empty, if there are none).
+    matplotlib.figure.Figure or dict
+        Without ``ax``: a new figure, one axes per kind (one, empty, if there are
+        none). With ``ax``: for each kind a dict with ``"innovations"`` and
+        ``"bounds"`` (lists of Line2D, one and two per component) and
+        ``"rejected"`` (list of Line2D, empty if none).
     """
-    kinds = list(result.innovations)
-    fig = _figure(figsize=(10.0, 2.6 * max(1, len(kinds)) + 0.6), layout="constrained")
-    if not kinds:
-        ax = fig.add_subplot()
-        ax.text(0.5, 0.5, "no measurements", ha="center", va="center", transform=ax.transAxes)
-        return fig
-    axes = np.atleast_1d(fig.subplots(len(kinds), 1, sharex=True, squeeze=False)[:, 0])
+    kinds = list(result.innovations) if kinds is None else list(kinds)
+    for kind in kinds:
+        if kind not in result.innovations:
+            raise ValueError(f"Expected each of `kinds` to be a measurement kind of the run "
+                             f"{sorted(result.innovations)}, got {kind!r}")
+    fig = None
+    if ax is None:
+        fig = _figure(figsize=(10.0, 2.6 * max(1, len(kinds)) + 0.6), layout="constrained")
+        if not kinds:
+            ax0 = fig.add_subplot()
+            ax0.text(0.5, 0.5, "no measurements", ha="center", va="center",
+                     transform=ax0.transAxes)
+            return fig
+        axes = np.atleast_1d(fig.subplots(len(kinds), 1, sharex=True, squeeze=False)[:, 0])
+    else:
+        axes = np.asarray(ax, dtype=object).ravel()
+        if axes.size != len(kinds):
+            raise ValueError(f"Expected `ax` to hold one Axes per kind ({len(kinds)}), "
+                             f"got {axes.size}")
+    art: Artists = {}
     for ax, kind in zip(axes, kinds, strict=True):
         rec = result.innovations[kind]
         nu, S = rec.nu, rec.S
@@ -272,16 +383,19 @@ def plot_innovations(result: Any) -> Figure:
             names = ["N", "E", "D"]
         bound = np.sqrt(np.maximum(np.einsum("nii->ni", S), 0.0))
         tb, bb = _break_gaps(rec.t, bound)
+        drawn: dict[str, list] = {"innovations": [], "bounds": [], "rejected": []}
         for i in range(nu.shape[1]):
             col = f"C{i}"
-            ax.plot(rec.t, nu[:, i], ".", ms=2, color=col, label=names[i])
-            ax.plot(tb, bb[:, i], "--", lw=0.7, color=col)
-            ax.plot(tb, -bb[:, i], "--", lw=0.7, color=col)
+            drawn["innovations"] += ax.plot(rec.t, nu[:, i], ".", ms=2, color=col,
+                                            label=names[i])
+            drawn["bounds"] += ax.plot(tb, bb[:, i], "--", lw=0.7, color=col)
+            drawn["bounds"] += ax.plot(tb, -bb[:, i], "--", lw=0.7, color=col)
         bad = ~rec.accepted
         if np.any(bad):
             for i in range(nu.shape[1]):
-                ax.plot(rec.t[bad], nu[bad, i], "x", color="k", ms=6,
-                        label="rejected" if i == 0 else None)
+                drawn["rejected"] += ax.plot(rec.t[bad], nu[bad, i], "x", color="k", ms=6,
+                                             label="rejected" if i == 0 else None)
+        art[kind] = drawn
         lim = _robust_limit(nu, 3.0 * bound)
         ax.set_ylim(-lim, lim)
         ax.set_ylabel(f"{kind} [{_UNITS[kind]}]" if kind in _UNITS else kind)
@@ -290,6 +404,8 @@ def plot_innovations(result: Any) -> Figure:
                      f"mean NIS {np.mean(rec.nis):.2f} (dim {nu.shape[1]})", fontsize=9)
         ax.legend(loc="upper right", fontsize=7, ncol=nu.shape[1] + 1)
     axes[-1].set_xlabel("t [s]")
+    if fig is None:
+        return art
     fig.suptitle("Innovations z - H x with +-sqrt(S)")
     return fig
 
