@@ -41,7 +41,8 @@ FLL, or third-order PLL with second-order FLL: Kaplan & Hegarty 2017 ch. 8,
 the loop-filter coefficients ``a2 = 1.414``, ``a3 = 1.1``, ``b3 = 2.4``,
 ``omega_0 = B_n / 0.53`` (2nd order), ``B_n / 0.7845`` (3rd order), ``B_n / 0.25``
 (1st order)); :class:`CodeLoop`, a first-order carrier-aided DLL; the C/N0
-estimator :class:`Cn0Estimator` (the moments method); :class:`LockDetector`
+estimator :class:`Cn0Estimator` (prompt power over a known noise floor, or the
+moments method); :class:`LockDetector`
 (phase lock indicator ``cos 2 phi`` and C/N0 with hysteresis).
 """
 
@@ -386,12 +387,17 @@ class CodeLoop:
 
 
 class Cn0Estimator:
-    """C/N0 from the prompt's second and fourth moments, exponentially averaged.
+    """C/N0 from averaged prompt powers, exponentially averaged over ``tau_s``.
 
-    With ``M2 = <|P|^2>`` and ``M4 = <|P|^4>``: signal power
-    ``Pd = sqrt(2 M2^2 - M4)``, noise power ``Pn = M2 - Pd``, ``C/N0 = Pd / (Pn T)``
-    (the moments method: Pauluzzi & Beaulieu 2000; Groves 2013, sec. 9.2.6).
-    The averages are exponential with time constant ``tau_s``.
+    ``method="noise_floor"`` (default): with the accumulations scaled to a known
+    noise floor (unit variance per component, measured by a receiver on a
+    noise-only correlator), ``C/N0 = (<|P|^2> - 2) / (2 T)``.
+    ``method="moments"``: no noise floor needed; with ``M2 = <|P|^2>`` and
+    ``M4 = <|P|^4>``, ``Pd = sqrt(2 M2^2 - M4)``, ``Pn = M2 - Pd``,
+    ``C/N0 = Pd / (Pn T)`` (Pauluzzi & Beaulieu 2000; Groves 2013, sec. 9.2.6),
+    which is noisy at high C/N0 (``Pn`` is the small difference of two large
+    averages). The tracking loss (code, frequency, phase errors) lowers either
+    estimate, as in a receiver.
 
     Parameters
     ----------
@@ -404,7 +410,8 @@ class Cn0Estimator:
     cn0_init_dbhz : float
         Starting value (as from acquisition) [dB-Hz].
     floor_dbhz : float
-        Lowest value reported [dB-Hz] (the method fails when ``2 M2^2 < M4``).
+        Lowest value reported [dB-Hz].
+    method : {"noise_floor", "moments"}
 
     Examples
     --------
@@ -414,7 +421,11 @@ class Cn0Estimator:
     """
 
     def __init__(self, n: int | tuple[int, ...], T_s: float, tau_s: float = 1.0,
-                 cn0_init_dbhz: float = 45.0, floor_dbhz: float = 5.0) -> None:
+                 cn0_init_dbhz: float = 45.0, floor_dbhz: float = 5.0,
+                 method: str = "noise_floor") -> None:
+        if method not in ("noise_floor", "moments"):
+            raise ValueError(f"Expected `method` 'noise_floor' or 'moments', got {method!r}")
+        self.method = method
         self.T = _T(T_s)
         tau = float(positive(tau_s, "tau_s"))
         self.alpha = min(1.0, self.T / tau)
@@ -429,11 +440,14 @@ class Cn0Estimator:
         p2 = prompt.real**2 + prompt.imag**2
         a = self.alpha
         self.m2 = self.m2 + a * (p2 - self.m2)
-        self.m4 = self.m4 + a * (p2 * p2 - self.m4)
+        if self.method == "moments":
+            self.m4 = self.m4 + a * (p2 * p2 - self.m4)
         return self.cn0_hz
 
     @property
     def cn0_hz(self) -> NDArray[np.float64]:
+        if self.method == "noise_floor":
+            return np.asarray(np.maximum((self.m2 - 2.0) / (2.0 * self.T), self.floor))
         pd = np.sqrt(np.maximum(2.0 * self.m2**2 - self.m4, 0.0))
         pn = np.maximum(self.m2 - pd, 1e-6)
         return np.asarray(np.maximum(pd / (pn * self.T), self.floor))
