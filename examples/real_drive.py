@@ -13,8 +13,9 @@ start of the GNSS data to 30 s before its end; each outage is scored against the
 
 Run ``python examples/real_drive.py`` (15 s outages, 30 s of GNSS between)
 or ``python examples/real_drive.py 30 60``; ``--no-zupt``, ``--no-nhc``,
-``--plot [--out DIR]``, ``--set FIELD=VALUE`` for any :class:`DriveSetup` field
-(e.g. ``--set imu_time_offset=False``). The last printed line is
+``--noise-from-data`` (the white noise set by :func:`insgnss.workflows.tuning.tune_noise`
+instead of the hand factors), ``--plot [--out DIR]``, ``--set FIELD=VALUE`` for any
+:class:`DriveSetup` field (e.g. ``--set imu_time_offset=False``). The last printed line is
 ``outage_max_horizontal_rms_m=<number>``.
 """
 
@@ -44,6 +45,7 @@ from insgnss.workflows.realdata import (
     ICM45686,
     icm45686_spec,
 )
+from insgnss.workflows.tuning import NoiseTuning, tune_noise
 
 NAME = "real_drive"
 DEG = np.pi / 180.0
@@ -87,6 +89,10 @@ class DriveSetup:
     gate_recover_after: int = 2  #: FilterConfig.gate_recover_after (0: a plain gate)
     until_s: float | None = None  #: stop this many seconds after the GNSS start (shorter runs)
     layout: StateLayout | None = None  #: filter state layout (None: the filter's default)
+    #: set the white-noise densities from the data (workflows.tuning.tune_noise:
+    #: Allan deviation at the standstills, level from the GNSS innovations while
+    #: moving) instead of the hand factors of ``imu``; its bias models are kept
+    noise_from_data: bool = False
 
 
 @dataclass(frozen=True)
@@ -108,6 +114,7 @@ class DriveRun:
     n_measurements: dict[str, int]
     runtime_s: float
     front_door: LooselyCoupled  #: everything the front door did (its .summary())
+    tuning: NoiseTuning | None = None  #: with ``noise_from_data``: the search
 
 
 def run(setup: DriveSetup = DriveSetup()) -> DriveRun:
@@ -139,9 +146,8 @@ def run(setup: DriveSetup = DriveSetup()) -> DriveRun:
     gates = {} if setup.gnss_gate is None else {"gnss_pos": setup.gnss_gate,
                                                 "gnss_vel": setup.gnss_gate}
     tic = time.process_time()
-    lc = loosely_coupled(
-        imu, gnss, setup.imu, mounting=mounting, zupt=setup.zupt, zaru=setup.zaru,
-        nhc=setup.nhc, outages=outages if setup.with_outages else [],
+    common = dict(
+        mounting=mounting, zupt=setup.zupt, zaru=setup.zaru, nhc=setup.nhc,
         accel_scale=setup.accel_scale, gnss_sigma_scale=setup.gnss_sigma_scale,
         gnss_sigma_floor_m=setup.gnss_sigma_floor_m,
         gnss_sigma_floor_mps=setup.gnss_sigma_floor_mps,
@@ -153,15 +159,21 @@ def run(setup: DriveSetup = DriveSetup()) -> DriveRun:
         nhc_sigma_mps=setup.nhc_sigma_mps, nhc_max_yaw_rate_radps=setup.nhc_max_yaw_rate_radps,
         nhc_lever_arm_p=setup.nhc_lever_arm_p, course_min_speed_mps=setup.heading_min_speed_mps,
         t_end=t_hi, layout=setup.layout, gates=gates,
-        gate_recover_after=setup.gate_recover_after, cov_step_s=setup.cov_step_s,
-        modify_measurements=lock_trigger if jump is not None else None)
+        gate_recover_after=setup.gate_recover_after, cov_step_s=setup.cov_step_s)
+    spec, tuning = setup.imu, None
+    if setup.noise_from_data:
+        tuning = tune_noise(imu, gnss, setup.imu, start="standstills", **common)
+        spec = tuning.spec
+    lc = loosely_coupled(imu, gnss, spec, outages=outages if setup.with_outages else [],
+                         modify_measurements=lock_trigger if jump is not None else None,
+                         **common)
     runtime = time.process_time() - tic
     # without outages, the same windows are scored (the filter saw the fixes there)
     summary = score_outages(lc.result, gnss, scored, lc.lever_arm_p)
     init = lc.initialisation
     return DriveRun(setup, lc.result, summary, scored, lc.standstills, lc.imu, gnss,
                     lc.lever_arm_p, t0, lc.accel_scale, float(init.nav.euler[2]),
-                    float(init.sigma_att_rad[2]), lc.n_measurements, runtime, lc)
+                    float(init.sigma_att_rad[2]), lc.n_measurements, runtime, lc, tuning)
 
 
 def out_dir_for(out_dir: str | os.PathLike | None = None) -> Path:
@@ -239,6 +251,8 @@ def main(
           f"rejected: {r.result.n_rejected()}; filter {r.runtime_s:.1f} s")
     print(f"outages: {outage_s:g} s every {outage_s + gnss_s:g} s, ZUPT {'on' if zupt else 'off'}, "
           f"NHC {'on' if nhc else 'off'}")
+    if r.tuning is not None:
+        print(r.tuning.summary())
     print(s.table(r.t0))
     print(r.result.health)
     files = []
@@ -254,6 +268,7 @@ def main(
         "runtime_s": r.runtime_s,
         "summary": s,
         "files": files,
+        "tuning": r.tuning,
     }
     print(f"outage_max_horizontal_rms_m={s.horizontal_rms_m:.3f}")
     return out
@@ -265,6 +280,8 @@ if __name__ == "__main__":
     ap.add_argument("gnss_s", nargs="?", type=float, default=30.0)
     ap.add_argument("--no-zupt", action="store_true")
     ap.add_argument("--no-nhc", action="store_true")
+    ap.add_argument("--noise-from-data", action="store_true",
+                    help="white noise from the data (tune_noise), not the hand factors")
     ap.add_argument("--plot", action="store_true", help="write track.png")
     ap.add_argument("--out", default=None, help="folder for the plot")
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
@@ -276,5 +293,7 @@ if __name__ == "__main__":
         if key not in DriveSetup.__dataclass_fields__:
             ap.error(f"unknown DriveSetup field {key!r}")
         options[key] = ast.literal_eval(value)
+    if a.noise_from_data:
+        options["noise_from_data"] = True
     main(a.outage_s, a.gnss_s, zupt=not a.no_zupt, nhc=not a.no_nhc, plot=a.plot, out_dir=a.out,
          **options)

@@ -352,3 +352,22 @@ def test_example_prints_the_table_and_the_last_line(example, tmp_path, capsys):
     assert any(line.startswith("max horizontal per outage: RMS") for line in text)
     assert out["n_outages"] == 2.0  # 40-55 and 85-100 fit before 160 - 30
     assert out["files"][0].stat().st_size > 10_000
+
+
+def test_noise_from_the_data_scores_within_15_percent_of_the_hand_tuning(example):
+    """The white noise set by workflows.tuning.tune_noise (Allan deviation at the
+    stops, level from the position innovations while moving) instead of the hand
+    factors 30x / 10x: the 15 s outages within 15 % of the hand tuning's 2.873 m
+    (the issue's criterion for keeping the procedure; measured 3.172 m, and 6.104 m
+    against 8.040 m for 30 s outages: docs/own_data.md)."""
+    r = example.run(example.DriveSetup(noise_from_data=True))
+    tn = r.tuning
+    assert tn is not None and tn.converged and tn.start_from == "standstills"
+    assert abs(tn.steps[-1].ratio["gnss_pos"] - 1.0) <= 0.05
+    # the densities are the data's, not the hand factors': at rest the engine already
+    # shakes the gyros 2-9 times the datasheet (docs/real_data.md), moving more
+    datasheet = icm45686_spec()
+    assert 2.0 < tn.start.gyro_arw / datasheet.gyro_arw < 10.0
+    assert 2.0 < tn.start.accel_vrw / datasheet.accel_vrw < 10.0
+    assert tn.spec.gyro_arw != ICM45686.gyro_arw
+    assert r.summary.horizontal_rms_m <= 1.15 * 2.873
