@@ -392,3 +392,31 @@ def test_process_many_runs_the_front_door_on_files(tmp_path):
         assert s.n_measurements["gnss_pos"] == 40 and s.n_rejected["gnss_pos"] == 0
         assert np.all(s.final_sigma_ned[:2] < 0.5)
         assert "initial state:" in s.text
+
+
+def test_plots_draw_into_the_given_axes_and_return_their_artists():
+    """The sigma band is +-k times the runs' mean sigma, the spread +-k times the RMS
+    over the runs; the ANEES over time against chi2(d n) / n; each block's ANEES / d
+    against its interval / d."""
+    from matplotlib.figure import Figure
+
+    from insgnss.analysis.mc_plots import plot_anees, plot_anees_time, plot_error_spread
+
+    res = _synthetic(1.0)
+    ax = Figure().add_subplot()
+    art = plot_error_spread(res, "dv_e", 2, k=2.0, ax=ax)
+    assert art["ax"] is ax and len(art["runs"]) == 4
+    sig = res.stacked("sigma_ned")[:, :, 5]
+    np.testing.assert_allclose(art["sigma"][0].get_ydata(), 2.0 * sig.mean(axis=0))
+    np.testing.assert_allclose(art["spread"][1].get_ydata(), -2.0 * sig.mean(axis=0))
+    assert "dv_e down" in ax.get_ylabel()
+    art = plot_anees_time(res, "psi_e")
+    assert art["ax"].figure is not ax.figure
+    np.testing.assert_allclose(art["anees"].get_ydata(), 3.0)
+    np.testing.assert_allclose(art["interval"][1].get_ydata(), chi2.ppf(0.975, 12) / 4)
+    c = res.consistency(check_every_s=20.0)
+    art = plot_anees(c, ax=ax)
+    assert len(art["points"]) == 6
+    assert art["points"][-1].get_ydata()[0] == pytest.approx(1.0)  # "all": 15 / 15
+    with pytest.raises(ValueError, match="`component`"):
+        plot_error_spread(res, "dx_e", 3)
