@@ -1069,13 +1069,18 @@ def run_tracking(
                        cpu_s=cpu)
 
 
-def lock_loss_cn0(run: TrackingRun, fraction: float = 0.5, *, t_from_s: float = 0.0) -> float:
-    """The C/N0 at which a run has lost code lock on ``fraction`` of its satellites.
+def lock_loss_cn0(run: TrackingRun, fraction: float = 0.5, *,
+                  criterion: Literal["receiver", "code"] = "receiver",
+                  t_from_s: float = 0.0) -> float:
+    """The C/N0 at which a run has lost lock on ``fraction`` of its satellites.
 
-    The first epoch after ``t_from_s`` at which fewer than
-    ``(1 - fraction)`` of the satellites are in code lock
-    (:attr:`TrackingRun.code_lock`), and its mean true C/N0 [dB-Hz]; NaN if
-    never.
+    The first epoch after ``t_from_s`` at which at most ``(1 - fraction)`` of
+    the satellites are in lock (at least ``fraction`` lost), and the mean true C/N0 of that epoch
+    [dB-Hz]; NaN if never. ``criterion="code"``: code lock from the truth
+    (:attr:`TrackingRun.code_lock`: the channel runs and its code error is
+    below ``DeepConfig.code_lock_chips``); ``"receiver"``: that and the
+    receiver's own lock detector (:attr:`TrackingRun.detector_lock`), i.e. the
+    channel is aligned *and* the receiver knows it.
 
     Examples
     --------
@@ -1083,8 +1088,11 @@ def lock_loss_cn0(run: TrackingRun, fraction: float = 0.5, *, t_from_s: float = 
     """
     if not 0.0 < fraction < 1.0:
         raise ValueError(f"Expected `fraction` in (0, 1), got {num(fraction)}")
-    m = run.code_lock.shape[1]
-    lost = (run.n_tracked < (1.0 - fraction) * m - 1e-9) & (run.t >= t_from_s)
+    if criterion not in ("receiver", "code"):
+        raise ValueError(f"Expected `criterion` 'receiver' or 'code', got {criterion!r}")
+    ok = run.code_lock & run.detector_lock if criterion == "receiver" else run.code_lock
+    m = ok.shape[1]
+    lost = (ok.sum(axis=1) <= (1.0 - fraction) * m + 1e-9) & (run.t >= t_from_s)
     idx = np.flatnonzero(lost)
     if idx.size == 0:
         return float("nan")
