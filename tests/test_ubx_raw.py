@@ -38,6 +38,7 @@ from insgnss.gnss.satellites import (
     signal_geometry,
 )
 from insgnss.gnss.spp import single_point
+from insgnss.gnss.tight import build_measurements
 from insgnss.gnss.ubx import decode_lnav_subframe, read_ubx
 from insgnss.io.stations import load_geonet
 
@@ -260,6 +261,14 @@ def test_l2c_from_rawx_gives_the_iono_free_solution(f9_log) -> None:
     l1 = single_point(obs, st.ephemerides, ionosphere="klobuchar", klobuchar=st.klobuchar,
                       **kw)
     assert np.linalg.norm(l1.r_e - st.reference_r_e, axis=1).min() > 1.0
+    # the tight coupling takes the same combination (on GPS time through the fix's clock)
+    tm = build_measurements(obs.with_gps_time(sol.clock_bias_m), st.ephemerides, sol.r_e,
+                            ionosphere="iono-free", troposphere="saastamoinen",
+                            elevation_mask_deg=10.0, range_rates=False)
+    assert tm.n_measurements == int(sol.used.sum())
+    m = tm.by_epoch[2][0]
+    j = int(np.flatnonzero(obs.prn == m.prn)[0])
+    assert m.corrections_m == pytest.approx(sol.tropo_delay_m[2, j], abs=1e-6)
     only_cl = raw.to_observables(l2_signal="L2CL")
     assert only_cl.pseudorange_l2_m is not None
     assert np.isnan(only_cl.pseudorange_l2_m[:, j7]).all()
