@@ -635,6 +635,9 @@ def test_corrected_pseudorange_model_matches_an_independent_computation(stations
                                               klobuchar=st.klobuchar, troposphere="saastamoinen")
         model = pseudorange_model(r, b, geo) + iono + tropo
         rr = range_rate_model(r, np.zeros(3), 0.0, geo)
+        # a receiver moving at 36 m/s with a clock drifting 400 m/s (1.3 ppm)
+        v_rx, drift = np.array([30.0, -20.0, 5.0]), 400.0
+        rr_moving = range_rate_model(r, v_rx, drift, geo)
         for j, p in enumerate(prns):
             eph, toc = _eph_row(nav_ds, f"G{p:02d}", t_rx)
             toc_tow = (toc - np.datetime64("2005-03-27")) / np.timedelta64(1, "s")  # week 1316
@@ -646,6 +649,11 @@ def test_corrected_pseudorange_model_matches_an_independent_computation(stations
             down = _model_by_hand(eph, toc_tow, r, b, t_rx - h, alpha, beta,
                                   atmosphere=False)[0]
             assert rr[j] == pytest.approx((up - down) / (2 * h), abs=1e-3), (k, p)  # 1 mm/s
+            up = _model_by_hand(eph, toc_tow, r + v_rx * h, b + drift * h, t_rx + h, alpha,
+                                beta, atmosphere=False)[0]
+            down = _model_by_hand(eph, toc_tow, r - v_rx * h, b - drift * h, t_rx - h, alpha,
+                                  beta, atmosphere=False)[0]
+            assert rr_moving[j] == pytest.approx((up - down) / (2 * h), abs=1e-3), (k, p)
             # the observed pseudorange (georinex) departs from it by the model errors only
             c1 = float(obs_ds["C1"].isel(time=k).sel(sv=f"G{p:02d}"))
             if el > math.radians(10.0):
