@@ -15,14 +15,20 @@ Run: ``python benchmarks/montecarlo.py [--runs 16] [--duration 60] [--short 10]
    building is part of every run.
 2. Overhead of the executor path, for runs of ``--short`` s (10) of filter time:
    the same study serially and on a one-worker pool; the difference of the wall
-   times per run, as a fraction of the serial time per run.
+   times per run, as a fraction of the serial time per run
+   (``mc_overhead_per_run_fraction=``), and the same in CPU seconds: the caller's
+   plus the pool's worker process's whole CPU time (``resource.getrusage`` of the
+   children: start-up, pickling, the queues included) against the serial run's
+   (``mc_overhead_cpu_per_run_fraction=``). On a busy machine the wall figure
+   measures the share of a core the worker got; the CPU figure does not depend
+   on it.
 
 The figures: wall seconds (``time.perf_counter``) in the caller, CPU seconds of
 the caller (``time.process_time``) and the CPU seconds the runs took in their
 workers, and IMU samples per wall second. The last lines are
 ``mc_speedup_2_workers=`` (serial wall / two-process wall),
-``mc_speedup_2_workers_dask=`` (when dask ran) and
-``mc_overhead_per_run_fraction=``. The load average is printed: on a machine
+``mc_speedup_2_workers_dask=`` (when dask ran), ``mc_overhead_per_run_fraction=``
+and ``mc_overhead_cpu_per_run_fraction=``. The load average is printed: on a machine
 shared with other work the speed-up measures the share of the cores it got,
 not the workflow.
 """
@@ -31,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import time
 from collections.abc import Callable
 from concurrent.futures import Executor, ProcessPoolExecutor
@@ -117,21 +124,31 @@ def main(runs: int = 16, duration_s: float = 60.0, short_s: float = 10.0,
     n_short = max(runs, 16)
     montecarlo.run(short, 1, seed=0, progress=False)
     s_serial = timed(short, n_short, None)
+    kids0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     with ProcessPoolExecutor(1) as pool:
         warm(pool, 1)
         s_pool = timed(short, n_short, pool)
+    kids1 = resource.getrusage(resource.RUSAGE_CHILDREN)  # the worker, joined at shutdown
+    worker_cpu = (kids1.ru_utime - kids0.ru_utime) + (kids1.ru_stime - kids0.ru_stime)
     per_run = s_serial["wall"] / n_short
     overhead = (s_pool["wall"] - s_serial["wall"]) / n_short
+    cpu_per_run = s_serial["cpu"] / n_short
+    cpu_overhead = (s_pool["cpu"] + worker_cpu - s_serial["cpu"]) / n_short
     report(f"serial, {short_s:g} s runs", s_serial, n_short, int(short_s * RATE_HZ))
     report(f"1-process pool, {short_s:g} s", s_pool, n_short, int(short_s * RATE_HZ))
     print(f"executor path: {1e3 * overhead:+.1f} ms per run against {1e3 * per_run:.1f} ms "
           f"per run serially")
+    print(f"executor path in CPU: caller {s_pool['cpu']:.2f} s + worker process "
+          f"{worker_cpu:.2f} s against {s_serial['cpu']:.2f} s serially: "
+          f"{1e3 * cpu_overhead:+.1f} ms per run against {1e3 * cpu_per_run:.1f} ms")
     out["overhead"] = overhead / per_run
+    out["overhead_cpu"] = cpu_overhead / cpu_per_run
     print("load average at end " + " ".join(f"{v:.2f}" for v in os.getloadavg()))
     print(f"mc_speedup_2_workers={out['speedup']:.2f}")
     if "speedup_dask" in out:
         print(f"mc_speedup_2_workers_dask={out['speedup_dask']:.2f}")
     print(f"mc_overhead_per_run_fraction={out['overhead']:.3f}")
+    print(f"mc_overhead_cpu_per_run_fraction={out['overhead_cpu']:.3f}")
     return out
 
 

@@ -889,7 +889,10 @@ def run(
     smoother : bool
         Also score the RTS-smoothed solution of every run.
     record_every_s : float
-        Record grid kept per run [s], >= 0 (0: every filter record).
+        Record grid kept per run [s], >= 0: the filter's records (its record
+        grid, ``run_options["record_interval_s"]``, 1 s by default, and the
+        measurement times) whose times since the start are multiples of it;
+        0 keeps every record.
 
     Returns
     -------
