@@ -5,13 +5,18 @@ IMU) with a 31-satellite GPS-like constellation and a 5 deg mask, so that 8-10
 satellites are in view: about 3600 epochs x 9 x 2 = 65 000 scalar updates.
 The filter has 17 states (NAV15 + clock bias and drift) and the default
 configuration (closed loop, covariance sub-steps of 0.25 s, records at 1 Hz,
-navigation output at every IMU sample). Only the filter run is timed (best of
-``--repeat``); building the data is reported separately.
+navigation output at every IMU sample). Timed: building the filter
+(``tight_filter``) and one ``kf.run`` over the hour, ``--repeat`` times (3 by
+default), in CPU seconds of the process (``time.process_time``) and in wall
+seconds; building the data (simulation, single-point solution, measurements)
+is reported separately and not timed. The figures are min / median / max over
+the runs.
 
 Run: ``python benchmarks/tight.py [--duration S] [--rate HZ] [--repeat N] [--profile]``.
-The last line is ``tight_samples_per_s=<number>`` (IMU samples per second of
-filter wall time); the line before gives the process CPU time, which a busy
-machine does not inflate. ``--profile`` prints where the time goes (cProfile, top 15).
+The last lines are ``tight_samples_per_s=<number>`` (IMU samples per second of
+filter wall time, best run) and ``tight_samples_per_cpu_s=<number>`` (per CPU
+second, best run; a busy machine does not inflate CPU time, and the target is
+on it). ``--profile`` prints where the time goes (cProfile, top 15).
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import argparse
 import cProfile
 import os
 import pstats
+import statistics
 import time
 
 import numpy as np
@@ -46,7 +52,11 @@ def run_once(ts, tm):
     return kf.run(sc.t, sc.dtheta_p, sc.dv_p, tm.flat(1))
 
 
-def main(duration_s: float = 3600.0, rate_hz: float = 200.0, repeat: int = 2,
+def spread(rates: list[float]) -> str:
+    return f"{min(rates):,.0f} / {statistics.median(rates):,.0f} / {max(rates):,.0f}"
+
+
+def main(duration_s: float = 3600.0, rate_hz: float = 200.0, repeat: int = 3,
          profile: bool = False) -> dict[str, float]:
     t0 = time.perf_counter()
     ts, tm = build(duration_s, rate_hz)
@@ -56,12 +66,13 @@ def main(duration_s: float = 3600.0, rate_hz: float = 200.0, repeat: int = 2,
     print(f"data: {n} IMU samples ({duration_s / 3600:.2f} h at {rate_hz:g} Hz), "
           f"{len(ts.obs)} epochs, {nv.min()}-{nv.max()} satellites (mean {nv.mean():.1f}), "
           f"{tm.n_measurements} scalar measurements; built in {build_s:.1f} s")
-    best = best_cpu = np.inf
+    cpu, wall = [], []
     for _ in range(repeat):
         t1, c1 = time.perf_counter(), time.process_time()
         res = run_once(ts, tm)
-        best = min(best, time.perf_counter() - t1)
-        best_cpu = min(best_cpu, time.process_time() - c1)
+        cpu.append(time.process_time() - c1)
+        wall.append(time.perf_counter() - t1)
+    best, best_cpu = min(wall), min(cpu)
     e = res.solution_epoch.r_e - ts.scenario.trajectory.states(res.t_epoch).r_e
     rms = float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
     per_update = best / tm.n_measurements
@@ -69,8 +80,11 @@ def main(duration_s: float = 3600.0, rate_hz: float = 200.0, repeat: int = 2,
           f"{per_update * 1e6:.0f} us per scalar update if all of it were updates; "
           f"position RMS {rms:.2f} m, {res.n_rejected()} rejected")
     # on a shared machine the wall time includes waiting for a core; the CPU time not
-    print(f"CPU time of the process: {best_cpu:.2f} s ({n / best_cpu:.0f} samples per CPU "
-          "second); load average " + " ".join(f"{v:.1f}" for v in os.getloadavg()))
+    print("CPU s per run " + ", ".join(f"{c:.2f}" for c in cpu) + "; wall s "
+          + ", ".join(f"{w:.2f}" for w in wall) + "; load average "
+          + " ".join(f"{v:.2f}" for v in os.getloadavg()))
+    print(f"samples per CPU second, min / median / max: {spread([n / c for c in cpu])}")
+    print(f"samples per wall second, min / median / max: {spread([n / w for w in wall])}")
     if profile:
         pr = cProfile.Profile()
         pr.enable()
@@ -79,6 +93,7 @@ def main(duration_s: float = 3600.0, rate_hz: float = 200.0, repeat: int = 2,
         pstats.Stats(pr).sort_stats("tottime").print_stats(15)
     rate = n / best
     print(f"tight_samples_per_s={rate:.0f}")
+    print(f"tight_samples_per_cpu_s={n / best_cpu:.0f}")
     return {"samples_per_s": rate, "samples_per_cpu_s": n / best_cpu, "filter_s": best,
             "build_s": build_s, "pos_rms_m": rms}
 
@@ -87,7 +102,7 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=3600.0)
     ap.add_argument("--rate", type=float, default=200.0)
-    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--profile", action="store_true")
     a = ap.parse_args()
     main(a.duration, a.rate, a.repeat, a.profile)

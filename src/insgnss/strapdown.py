@@ -70,9 +70,7 @@ from .attitude import (
     euler_to_dcm,
     quat_cumprod,
     quat_from_rotvec,
-    quat_mul,
     quat_rotate,
-    quat_to_dcm,
     rodrigues,
 )
 
@@ -580,14 +578,39 @@ def _corrected(
     dtheta: NDArray, dv: NDArray, dtheta_prev: NDArray, dv_prev: NDArray
 ) -> tuple[NDArray, NDArray]:
     """Coning-corrected rotation vector and rotation/sculling-corrected dv, (3, ...)."""
-    phi = dtheta + cross(dtheta_prev, dtheta) / 12.0
+    if dtheta.ndim == 1:  # one interval (the step API)
+        phi = dtheta + cross(dtheta_prev, dtheta) / 12.0
+        th_x_dv = cross(dtheta, dv)
+        dvc = (
+            dv
+            + 0.5 * th_x_dv
+            + cross(dtheta, th_x_dv) / 6.0
+            + (cross(dtheta_prev, dv) + cross(dv_prev, dtheta)) / 12.0
+        )
+        return phi, dvc
+    # a series: the same sums, accumulated in place (no temporaries of the series' size
+    # but one row)
+    row = np.empty(dtheta.shape[1:])
+    row2 = np.empty(dtheta.shape[1:])
+
+    def add_cross(a: NDArray, b: NDArray, scale: float, out: NDArray) -> None:
+        """out += scale (a x b), component by component."""
+        for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+            np.multiply(a[j], b[k], out=row)
+            np.multiply(a[k], b[j], out=row2)
+            np.subtract(row, row2, out=row)
+            np.multiply(row, scale, out=row)
+            out[i] += row
+
+    phi = dtheta.copy()
+    add_cross(dtheta_prev, dtheta, 1.0 / 12.0, phi)
     th_x_dv = cross(dtheta, dv)
-    dvc = (
-        dv
-        + 0.5 * th_x_dv
-        + cross(dtheta, th_x_dv) / 6.0
-        + (cross(dtheta_prev, dv) + cross(dv_prev, dtheta)) / 12.0
-    )
+    dvc = dv.copy()
+    add_cross(dtheta, th_x_dv, 1.0 / 6.0, dvc)
+    add_cross(dtheta_prev, dv, 1.0 / 12.0, dvc)
+    add_cross(dv_prev, dtheta, 1.0 / 12.0, dvc)
+    th_x_dv *= 0.5
+    dvc += th_x_dv
     return phi, dvc
 
 
@@ -601,6 +624,54 @@ def _gravity_i(gravitation: GravityFn | None, r_i: NDArray, C_ei: FrameRotationZ
         return np.array(earth.gravitation_xyz(r_i[0], r_i[1], r_i[2]))
     g_e = np.asarray(gravitation(C_ei.apply(r_i.T, axis=-1)), dtype=float)
     return C_ei.inverse().apply(g_e.T)
+
+
+#: Samples per pass of the closing conversions of :func:`integrate_unchecked`: the
+#: temporaries of a pass stay in the CPU caches
+_PASS = 8192
+
+
+def _turned_dcm(q: NDArray, cos: NDArray, sin: NDArray, out: NDArray) -> None:
+    """``out[k] = R_3(theta_k) C(q_k)``: the rotation matrices (n, 3, 3) of unit
+    quaternions ``q`` (4, n, scalar last) turned by the frame rotations of
+    ``cos``, ``sin`` (n,) (:class:`insgnss.attitude.FrameRotationZ`), in closed form,
+    in passes of :data:`_PASS` samples."""
+    n = q.shape[1]
+    C = np.empty((9, min(n, _PASS)))  # C(q), row-major elements
+    tmp = np.empty(C.shape[1])
+    sq = np.empty((3, C.shape[1]))
+    for a in range(0, n, _PASS):
+        b = min(n, a + _PASS)
+        k = b - a
+        x, y, z, w = q[0, a:b], q[1, a:b], q[2, a:b], q[3, a:b]
+        c, s = cos[a:b], sin[a:b]
+        Ck, t, qq = C[:, :k], tmp[:k], sq[:, :k]
+        np.multiply(x, x, out=qq[0])
+        np.multiply(y, y, out=qq[1])
+        np.multiply(z, z, out=qq[2])
+        for d, (i, j) in ((0, (1, 2)), (4, (0, 2)), (8, (0, 1))):
+            np.add(qq[i], qq[j], out=Ck[d])
+            Ck[d] *= -2.0
+            Ck[d] += 1.0
+        # (1, 3) = 2 (xy -+ zw), (6, 2) = 2 (xz -+ yw), (5, 7) = 2 (yz -+ xw)
+        for minus, plus, u, v, p, r in ((1, 3, x, y, z, w), (6, 2, x, z, y, w),
+                                        (5, 7, y, z, x, w)):
+            np.multiply(u, v, out=Ck[minus])
+            np.multiply(p, r, out=t)
+            np.add(Ck[minus], t, out=Ck[plus])
+            Ck[minus] -= t
+            Ck[minus] *= 2.0
+            Ck[plus] *= 2.0
+        # turned: rows 0 and 1 of R_3(theta) C; written element-major into (k, 3, 3)
+        flat = out[a:b].reshape(k, 9).T
+        for j in range(3):
+            np.multiply(c, Ck[j], out=flat[j])
+            np.multiply(s, Ck[3 + j], out=t)
+            flat[j] += t
+            np.multiply(c, Ck[3 + j], out=flat[3 + j])
+            np.multiply(s, Ck[j], out=t)
+            flat[3 + j] -= t
+            flat[6 + j] = Ck[6 + j]
 
 
 def resolve_gravitation(gravitation: GravityFn | None) -> GravityFn | None:
@@ -723,47 +794,238 @@ def _point_mass_gradient(r: NDArray) -> NDArray:
     return earth.GM / rr**3 * (3.0 * np.outer(u, u) - np.eye(3))
 
 
+def _kinematics(
+    r0: NDArray, v0: NDArray, w: NDArray, half_dt: NDArray, dt_8: NDArray, V: NDArray,
+    R: NDArray,
+) -> NDArray:
+    """The velocity and position recurrences of one block for the velocity increments
+    ``w = dv_i + g dt`` (3, m): fills ``V``, ``R`` (3, m + 1; column 0 the start
+    ``v0``, ``r0``) and returns the midpoints ``r_mid`` (3, m) of the intervals.
+
+    ``v_k = v_{k-1} + w_k``, ``r_k = r_{k-1} + (v_{k-1} + v_k) dt_k / 2``,
+    ``r_mid,k = r_{k-1} + v_{k-1} dt_k / 2 + w_k dt_k / 8``; the sums run on the
+    displacements from ``r0``, which is added last (no rounding of 6e6 m per step).
+    """
+    V[:, 0] = 0.0
+    np.cumsum(w, axis=1, out=V[:, 1:])
+    V += v0[:, None]
+    inc = np.add(V[:, :-1], V[:, 1:])
+    inc *= half_dt
+    R[:, 0] = 0.0
+    np.cumsum(inc, axis=1, out=R[:, 1:])
+    r_mid = np.multiply(V[:, :-1], half_dt, out=inc)
+    r_mid += R[:, :-1]
+    r_mid += w * dt_8
+    r_mid += r0[:, None]
+    R += r0[:, None]
+    return r_mid
+
+
+#: Intervals per node of the coarse grid of the gravitation fixed point
+#: (:func:`_picard_block`): 10 samples, 0.05 s at 200 Hz
+GRAVITY_NODE_SAMPLES = 10
+#: Bound on the relative error of the coarse-grid Newton term of :func:`_picard_block`:
+#: the gradient at the block's start instead of along the path (the point moves up to
+#: 10 km in i over a block: 0.5 %) and the coarse double integral (measured below 2e-4)
+_COARSE_REL_ERR = 1e-2
+#: Fixed-point passes on the coarse grid (from the last block's gravitation held): the
+#: error falls from ~1e-2 m/s^2 (the field turns 1.5e-3 rad in i over 20 s) to
+#: ~1e-9 m/s^2 in two, below the interpolation to the midpoints (~5e-9 m/s^2)
+_COARSE_PASSES = 2
+
+
+class _Nodes:
+    """The coarse grid of a block: boundaries every :data:`GRAVITY_NODE_SAMPLES`
+    intervals, their times from the block start, and linear interpolation from the
+    boundaries to the interval midpoints and ends."""
+
+    __slots__ = ("b", "tb", "h", "tau_end", "_mid", "_end", "_n")
+
+    def __init__(self, dt: NDArray) -> None:
+        m = len(dt)
+        M = GRAVITY_NODE_SAMPLES
+        self.b = np.append(np.arange(0, m, M), m)  # boundary samples
+        self.tau_end = np.cumsum(dt)
+        self.tb = np.empty(len(self.b))
+        self.tb[0] = 0.0
+        self.tb[1:] = self.tau_end[self.b[1:] - 1]
+        self.h = np.diff(self.tb)
+        nn = len(self.h)
+        # the weight of the later boundary of its node, for each interval's midpoint and
+        # end, padded to whole nodes: (nodes, M)
+        node = np.minimum(np.arange(nn * M) // M, nn - 1)
+        tau = np.zeros(nn * M)
+        tau[:m] = self.tau_end
+        start = self.tb[node]
+        self._end = ((tau - start) / self.h[node]).reshape(nn, M)
+        tau[:m] -= 0.5 * dt
+        self._mid = ((tau - start) / self.h[node]).reshape(nn, M)
+        self._n = m
+
+    def integrals(self, d: NDArray, dt: NDArray) -> tuple[NDArray, NDArray]:
+        """Single and double integrals of ``d`` (3, m) at the boundaries (3, nodes + 1):
+        ``d`` held at its mean over each node (its integral over a node is exact)."""
+        dd = np.add.reduceat(d * dt, self.b[:-1], axis=1)
+        nb = len(self.tb)
+        v = np.zeros((3, nb))
+        np.cumsum(dd, axis=1, out=v[:, 1:])
+        inc = v[:, :-1] * self.h
+        inc += dd * (0.5 * self.h)
+        r = np.zeros((3, nb))
+        np.cumsum(inc, axis=1, out=r[:, 1:])
+        return v, r
+
+    def to_fine(self, x_b: NDArray, at_end: bool = False) -> NDArray:
+        """Boundary values (3, nodes + 1) interpolated linearly in time to the interval
+        midpoints (or ends); (3, m)."""
+        w = self._end if at_end else self._mid
+        out = np.diff(x_b, axis=1)[:, :, None] * w
+        out += x_b[:, :-1, None]
+        return out.reshape(3, -1)[:, : self._n]
+
+
+def _normal_gradient(r: NDArray) -> NDArray:
+    """The gradient (3, 3) of the normal gravitation at one position ``r`` (3,) [1/s^2]:
+    the complex-step derivative of :func:`insgnss.earth.gravitation_xyz` (exact to
+    float precision), as :func:`insgnss.earth.gravitation_gradient_e` without its
+    input checks."""
+    h = 1e-20 * earth.A
+    rc = np.empty((3, 3), dtype=np.complex128)
+    rc[:] = r[:, None]  # column j: r + i h e_j
+    rc[[0, 1, 2], [0, 1, 2]] += 1j * h
+    gx, gy, gz = earth.gravitation_xyz(rc[0], rc[1], rc[2])
+    return np.array([gx.imag, gy.imag, gz.imag]) / h
+
+
+def _normal_block(
+    r0: NDArray, v0: NDArray, dv_i: NDArray, dt: NDArray, g_ref: NDArray
+) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray] | None:
+    """The fixed point of :func:`_picard_block` for the normal field, on a coarse grid
+    plus one fine pass; None if its error bound is not met.
+
+    The normal field is symmetric about z, so in the batch's i frame it is the
+    e-frame formula at i-frame positions, without a rotation. Returns r, v (3, m),
+    the last midpoint gravitation and position, and the gravitation at the
+    midpoints (3, m).
+    """
+    m = len(dt)
+    nodes = _Nodes(dt)
+    h = nodes.h
+    # 1. the fixed point on the node boundaries: the kinematics with the node sums of
+    # dv_i and the gravitation of the boundaries (trapezoid), from g_ref held
+    dV0 = np.add.reduceat(dv_i, nodes.b[:-1], axis=1)
+    Vb = np.empty((3, len(nodes.tb)))
+    Rb = np.empty_like(Vb)
+    gb = np.empty_like(Vb)
+    gb[:] = g_ref[:, None]
+    for _ in range(_COARSE_PASSES):
+        dV = (gb[:, :-1] + gb[:, 1:]) * (0.5 * h)
+        dV += dV0
+        Vb[:, 0] = 0.0
+        np.cumsum(dV, axis=1, out=Vb[:, 1:])
+        Vb += v0[:, None]
+        inc = Vb[:, :-1] * h
+        inc += dV * (0.5 * h)
+        Rb[:, 0] = 0.0
+        np.cumsum(inc, axis=1, out=Rb[:, 1:])
+        Rb += r0[:, None]
+        gb = np.array(earth.gravitation_xyz(Rb[0], Rb[1], Rb[2]))
+    g_a = nodes.to_fine(gb)
+    # 2. one fine pass with the guess, and the fine gravitation at its midpoints
+    V = np.empty((3, m + 1))
+    R = np.empty((3, m + 1))
+    w = g_a * dt
+    w += dv_i
+    r_mid = _kinematics(r0, v0, w, 0.5 * dt, dt * dt / 8.0, V, R)
+    g = np.array(earth.gravitation_xyz(r_mid[0], r_mid[1], r_mid[2]))
+    g_last, r_last = g[:, -1].copy(), r_mid[:, -1].copy()
+    # 3. d = g - g_a; a converged fixed-point step, or a Newton step on the coarse grid
+    d = g - g_a
+    T = float(nodes.tau_end[-1])
+    kappa = _GM_SAFE / float(r0 @ r0) ** 1.5 * T * T
+    change = float(np.abs(d).max()) * _NORM_PER_MAX_COMPONENT
+    if kappa * change > _G_TOL:
+        _, ld = nodes.integrals(d, dt)
+        c = _normal_gradient(r_mid[:, m // 2]) @ nodes.to_fine(ld)
+        change = float(np.abs(c).max()) * _NORM_PER_MAX_COMPONENT
+        if (kappa / (1.0 - kappa) + _COARSE_REL_ERR) * change > _G_TOL:
+            return None
+        g += c
+        d += c
+    # 4. the pass with g: the pass with g_a plus the integrals of the small, smooth
+    # difference d on the coarse grid
+    vd, rd = nodes.integrals(d, dt)
+    V[:, 1:] += nodes.to_fine(vd, at_end=True)
+    R[:, 1:] += nodes.to_fine(rd, at_end=True)
+    return R[:, 1:], V[:, 1:], g_last, r_last, g
+
+
 def _picard_block(
     gravitation: GravityFn | None,
     r0: NDArray,
     v0: NDArray,
     dv_i: NDArray,
     dt: NDArray,
-    C_ei_mid: FrameRotationZ,
+    theta_mid: NDArray,
     g_ref: NDArray,
     r_ref: NDArray,
-    C_ei_ref: FrameRotationZ,
+    theta_ref: float,
 ) -> tuple[NDArray, NDArray, NDArray, NDArray, int]:
     """Velocity and position recurrences of one block, a fixed point in the gravitation.
 
-    Arrays are (3, m); ``C_ei_mid`` turns i into e at the m interval midpoints. The
-    recurrences are linear in the gravitation ``g``, so
-    ``v = V0 + Vg(g)`` and ``r = R0 + Rg(g)``, where ``V0, R0`` (no gravitation)
-    are computed once. The first guess of ``g`` is made in e, where the field does
-    not move: ``g_ref`` (at ``r_ref``, both i-frame, e = ``C_ei_ref`` i there) turned
-    with the Earth, plus the point-mass gradient times the displacement from
-    ``r_ref`` in e (in i the Earth rotation alone carries a point 7 km in 20 s,
-    too far for a linearisation there); then ``g <- gbar(r_mid(g))``
-    until the change ``c`` satisfies ``kappa c < 1e-12 m/s^2``, where
-    ``kappa = 1.1 GM / r^3 T^2`` bounds the contraction of the map over a block
-    of length T (so the remaining error is below 1e-12 m/s^2).
+    Arrays are (3, m); ``theta_mid`` (m,) is the Earth rotation angle at the
+    interval midpoints (e = ``R_3(theta)`` i). The recurrences (:func:`_kinematics`)
+    are linear in the gravitation ``g``: the midpoints move by ``L dg`` (a double
+    sum) when ``g`` changes by ``dg``. ``g_ref`` at ``r_ref`` (i-frame, angle
+    ``theta_ref``) is the gravitation at the last midpoint of the previous block.
+
+    For the normal field (:func:`_normal_block`) the fixed point is found on a
+    coarse grid of :data:`GRAVITY_NODE_SAMPLES` intervals and one fine pass:
+
+    1. the first guess ``g_a``: the field linearised about ``r_ref`` in e (where it
+       does not move; in i the Earth rotation alone carries a point 7 km in 20 s),
+       with the exact gradient there, at the node positions of the kinematics with
+       ``g_ref`` turned with the Earth, interpolated to the midpoints (its error,
+       some 1e-7 m/s^2, is what step 3 removes);
+    2. one fine pass with ``g_a`` and ``g_b = gbar(r_mid(g_a))`` at every midpoint,
+       ``d = g_b - g_a``;
+    3. accepted as it is if ``kappa |d| < 1e-12 m/s^2`` (short blocks), where
+       ``kappa = 1.1 GM / r^3 T^2`` bounds the contraction of ``g -> gbar(r_mid(g))``
+       over a block of length T; else one Newton step ``g_c = g_b + Gamma L d``,
+       ``Gamma`` the gradient at ``r_ref``, ``L d`` on the coarse grid (the step is
+       about ``kappa |d|``, some 1e-11 m/s^2, and smooth), accepted if
+       ``(kappa / (1 - kappa) + 0.01) |g_c - g_b| < 1e-12 m/s^2``: that bounds the
+       remaining terms of the Neumann series ``sum (Gamma L)^k d`` and the relative
+       error of the coarse term (:data:`_COARSE_REL_ERR`); the linearisation,
+       ``GM/r^4 |L d|^2``, is far below;
+    4. the velocities and positions of ``g`` are those of ``g_a`` plus the single
+       and double integrals of ``g - g_a`` (below 1e-6 m/s^2) on the coarse grid,
+       interpolated (error below 1e-10 m).
+
+    Otherwise (a user field, or a block that fails the test in 3), the fixed-point
+    iteration ``g <- gbar(r_mid(g))`` runs on the fine grid, from a first guess made
+    in the same way on it, until the change ``c`` satisfies ``kappa c < 1e-12 m/s^2``
+    (so the remaining error is below 1e-12 m/s^2).
 
     Returns r, v (3, m), the last midpoint gravitation and position (3,), and the
-    number of gravitation evaluations (-1 if not converged in 30).
+    number of fine gravitation evaluations (-1 if not converged in 30).
     """
+    if gravitation is None:
+        out = _normal_block(r0, v0, dv_i, dt, g_ref)
+        if out is not None:
+            return out[0], out[1], out[2], out[3], 1
+    C_ei_mid = FrameRotationZ(theta_mid)
+    C_ei_ref = FrameRotationZ(theta_ref)
+    m = dt.shape[0]
     half_dt = 0.5 * dt
-    dt2_8 = dt * dt / 8.0
-    V0 = v0[:, None] + np.cumsum(dv_i, axis=1)
-    V0p = np.concatenate([v0[:, None], V0[:, :-1]], axis=1)
-    R0 = r0[:, None] + np.cumsum((V0p + V0) * half_dt, axis=1)
-    Rmid0 = np.concatenate([r0[:, None], R0[:, :-1]], axis=1) + V0p * half_dt + dv_i * (dt / 8.0)
+    dt_8 = dt * dt / 8.0
+    V = np.empty((3, m + 1))
+    R = np.empty((3, m + 1))
 
-    def gravity_part(g: NDArray) -> tuple[NDArray, NDArray, NDArray]:
-        Vg = np.cumsum(g * dt, axis=1)
-        Vgp = np.concatenate([np.zeros((3, 1)), Vg[:, :-1]], axis=1)
-        Rg = np.cumsum((Vgp + Vg) * half_dt, axis=1)
-        Rgp = np.concatenate([np.zeros((3, 1)), Rg[:, :-1]], axis=1)
-        return Vg, Rg, Rmid0 + Rgp + Vgp * half_dt + g * dt2_8
+    def r_mid_of(g: NDArray) -> NDArray:
+        w = g * dt
+        w += dv_i
+        return _kinematics(r0, v0, w, half_dt, dt_8, V, R)
 
     T = float(dt.sum())
     kappa = _GM_SAFE / float(r0 @ r0) ** 1.5 * T * T
@@ -771,22 +1033,25 @@ def _picard_block(
     g_ref_e = C_ei_ref.apply(g_ref)
     r_ref_e = C_ei_ref.apply(r_ref)
     C_ie_mid = C_ei_mid.inverse()
-    _, _, r_mid = gravity_part(C_ie_mid.apply(g_ref_e[:, None]))
+    r_mid = r_mid_of(C_ie_mid.apply(g_ref_e[:, None]))
     r_mid_e = C_ei_mid.apply(r_mid)
-    g = C_ie_mid.apply(
-        g_ref_e[:, None] + _point_mass_gradient(r_ref_e) @ (r_mid_e - r_ref_e[:, None])
-    )
+    r_mid_e -= r_ref_e[:, None]
+    gradient = (_point_mass_gradient(r_ref_e) if gravitation is not None
+                else _normal_gradient(r_ref_e))
+    r_mid_e = gradient @ r_mid_e
+    r_mid_e += g_ref_e[:, None]
+    g = C_ie_mid.apply(r_mid_e)
     iters = -1
     for it in range(1, 31):
-        _, _, r_mid = gravity_part(g)
+        r_mid = r_mid_of(g)
         g_new = _gravity_i(gravitation, r_mid, C_ei_mid)
         change = float(np.abs(g_new - g).max()) * _NORM_PER_MAX_COMPONENT
         g = g_new
         if kappa * change <= _G_TOL:
             iters = it
             break
-    Vg, Rg, _ = gravity_part(g)
-    return R0 + Rg, V0 + Vg, g[:, -1], r_mid[:, -1], iters
+    r_mid = r_mid_of(g)
+    return R[:, 1:], V[:, 1:], g[:, -1], r_mid[:, -1], iters
 
 
 def integrate(
@@ -916,17 +1181,17 @@ def integrate_unchecked(
     r_i[:, 0] = state.r_e
     v_i[:, 0] = state.v_e + cross(_W_E, state.r_e)
     r_ref = r_i[:, 0].copy()
-    C_ei_ref = FrameRotationZ(theta[0])
-    g_ref = _gravity_i(grav, r_ref[:, None], C_ei_ref)[:, 0]
+    theta_ref = float(theta[0])
+    g_ref = _gravity_i(grav, r_ref[:, None], FrameRotationZ(theta_ref))[:, 0]
     edges = np.searchsorted(t_all, np.arange(t_all[0], t_all[-1], block_seconds)[1:], "right")
     edges = np.unique(np.concatenate([[0], edges - 1, [n]]))
     for start, stop in zip(edges[:-1], edges[1:], strict=True):
         sl = slice(start, stop)
         r_b, v_b, g_ref, r_ref, iters = _picard_block(
-            grav, r_i[:, start], v_i[:, start], dv_i[:, sl], dt[sl],
-            FrameRotationZ(theta_mid[sl]), g_ref, r_ref, C_ei_ref,
+            grav, r_i[:, start], v_i[:, start], dv_i[:, sl], dt[sl], theta_mid[sl], g_ref,
+            r_ref, theta_ref,
         )
-        C_ei_ref = FrameRotationZ(theta_mid[stop - 1])
+        theta_ref = float(theta_mid[stop - 1])
         if iters < 0:
             warn(
                 f"strapdown.integrate: gravitation fixed point did not converge in the block "
@@ -940,6 +1205,7 @@ def integrate_unchecked(
     v_i -= cross(_W_E, r_i)
     r_e = C_ei.apply(r_i.T, axis=-1)
     v_e = C_ei.apply(v_i.T, axis=-1)
-    C_pe = quat_to_dcm(quat_mul(C_ei.as_quat(), q).T)
+    C_pe = np.empty((n + 1, 3, 3))
+    _turned_dcm(q, C_ei.cos, C_ei.sin, C_pe)
     C_pe[0] = state.C_pe
     return NavSeries(t_all, r_e, v_e, C_pe)
