@@ -936,7 +936,8 @@ def run_tracking(
     ls_b = b0
     gate2 = cfg.gate_sigma**2
     r_true_mid, v_true_mid = antenna_kinematics(scenario.trajectory, scenario.t_mid, np.zeros(3))
-    nees = np.full(n, np.nan)
+    err_pv = np.full((n, 6), np.nan)
+    P_pv = np.tile(np.eye(6), (n, 1, 1))
     per_second = max(1, int(round(1.0 / T)))
     t_wall, t_cpu = time.perf_counter(), time.process_time()
     normals = gen.standard_normal((n, m, 2, 2, 3))
@@ -1038,8 +1039,9 @@ def run_tracking(
         if kf is not None:
             r_hat, v_hat, _, _ = kf.estimate()
             nav_mid[k] = r_hat
-            err = np.concatenate([r_hat - r_true_mid[k], v_hat - v_true_mid[k]])
-            nees[k] = err @ np.linalg.solve(kf.P[:6, :6], err)
+            err_pv[k, :3] = r_hat - r_true_mid[k]
+            err_pv[k, 3:] = v_hat - v_true_mid[k]
+            P_pv[k] = kf.P[:6, :6]
             kf.step()  # to the end of the interval
             if method == "tight":
                 assert carrier is not None
@@ -1052,12 +1054,14 @@ def run_tracking(
         else:
             assert vf is not None
             nav_mid[k] = vf.x[0:3]
-            err = np.concatenate([vf.x[0:3] - r_true_mid[k], vf.x[3:6] - v_true_mid[k]])
-            nees[k] = err @ np.linalg.solve(vf.P[:6, :6], err)
+            err_pv[k, :3] = vf.x[0:3] - r_true_mid[k]
+            err_pv[k, 3:] = vf.x[3:6] - v_true_mid[k]
+            P_pv[k] = vf.P[:6, :6]
             vf.predict(0.5 * T)
     runtime = time.perf_counter() - t_wall
     cpu = time.process_time() - t_cpu
     t_mid = scenario.t_mid
+    nees = np.einsum("ni,ni->n", err_pv, np.linalg.solve(P_pv, err_pv[..., None])[..., 0])
     ph = 2.0 * np.pi * out["phase"] / lam
     lock = alv & (np.abs(out["code"]) < cfg.code_lock_chips * CA_CHIP_M)
     return TrackingRun(method=method, t=t_mid, cn0_dbhz=scenario.cn0_dbhz,
