@@ -6,8 +6,9 @@ Run: ``python benchmarks/montecarlo.py [--runs 16] [--duration 60] [--short 10]
 1. Speed-up: a study of ``--runs`` runs (16) of the car drive
    (:func:`insgnss.sim.scenarios.car_drive`, tactical IMU at 100 Hz, 1 Hz GNSS,
    ``--duration`` s each, 60 by default) through
-   :func:`insgnss.workflows.montecarlo.run`: serially (``executor=None``) and on
-   a :class:`~concurrent.futures.ProcessPoolExecutor` of two workers (and on a
+   :func:`insgnss.workflows.montecarlo.run`: serially (``executor=None``), on
+   a :class:`~concurrent.futures.ProcessPoolExecutor` of two workers, on two
+   threads (``mc_speedup_2_threads=``), and on a
    dask ``LocalCluster`` of two single-threaded worker processes when
    ``distributed`` is installed). The pool and the cluster are started and
    warmed up (one task per worker) before the clock starts; their start-up time
@@ -40,7 +41,7 @@ import os
 import resource
 import time
 from collections.abc import Callable
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
 from functools import partial
 from typing import Any
 
@@ -104,6 +105,10 @@ def main(runs: int = 16, duration_s: float = 60.0, short_s: float = 10.0,
         procs = timed(build, runs, pool)
     report("ProcessPoolExecutor(2)", procs, runs, samples)
     out["speedup"] = serial["wall"] / procs["wall"]
+    with ThreadPoolExecutor(2) as pool:
+        threads = timed(build, runs, pool)
+    report("ThreadPoolExecutor(2)", threads, runs, samples)
+    out["speedup_threads"] = serial["wall"] / threads["wall"]
     if dask:
         try:
             from distributed import Client, LocalCluster
@@ -145,6 +150,7 @@ def main(runs: int = 16, duration_s: float = 60.0, short_s: float = 10.0,
     out["overhead_cpu"] = cpu_overhead / cpu_per_run
     print("load average at end " + " ".join(f"{v:.2f}" for v in os.getloadavg()))
     print(f"mc_speedup_2_workers={out['speedup']:.2f}")
+    print(f"mc_speedup_2_threads={out['speedup_threads']:.2f}")
     if "speedup_dask" in out:
         print(f"mc_speedup_2_workers_dask={out['speedup_dask']:.2f}")
     print(f"mc_overhead_per_run_fraction={out['overhead']:.3f}")

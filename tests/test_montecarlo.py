@@ -276,17 +276,17 @@ def test_a_failing_run_is_reported_and_the_others_complete():
     """make_case raising for one seed: that run is in failures with its seed, the
     error and the traceback through make_case; the other runs are the runs they
     would have been."""
-    res = montecarlo.run(partial(failing_case, bad=2), 4, seed=[0, 1, 2, 3], progress=False)
-    assert [r.index for r in res.runs] == [0, 1, 3]
+    res = montecarlo.run(partial(failing_case, bad=1), 3, seed=[0, 1, 2], progress=False)
+    assert [r.index for r in res.runs] == [0, 2]
     (f,) = res.failures
-    assert f.index == 2 and f.seed.entropy == 2
-    assert f.error == "ValueError: simulated failure of the run seeded 2"
+    assert f.index == 1 and f.seed.entropy == 1
+    assert f.error == "ValueError: simulated failure of the run seeded 1"
     assert "failing_case" in f.traceback and "raise ValueError" in f.traceback
-    assert "run 2 (seed entropy 2" in str(f) and "run 2 failed" in res.table(4.0)
-    ok = montecarlo.one_run(short_case, 3)
-    assert np.array_equal(res.runs[2].filter.err, ok.filter.err)
+    assert "run 1 (seed entropy 1" in str(f) and "run 1 failed" in res.table(4.0)
+    ok = montecarlo.one_run(short_case, 2)
+    assert np.array_equal(res.runs[1].filter.err, ok.filter.err)
     with pytest.raises(ValueError, match="simulated failure"):
-        montecarlo.one_run(partial(failing_case, bad=2), f.seed)
+        montecarlo.one_run(partial(failing_case, bad=1), f.seed)
 
 
 def test_map_tasks_and_process_many_keep_order_and_failures():

@@ -370,8 +370,9 @@ def _as_seed_sequence(seed: object, name: str = "seed") -> np.random.SeedSequenc
         return seed
     if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and seed >= 0:
         return np.random.SeedSequence(int(seed))
-    raise TypeError(f"Expected `{name}` to be an int >= 0 or a numpy.random.SeedSequence, got "
-                    f"{type(seed).__name__} {seed!r}")
+    also = " or a list of such ints, one per run" if name == "seed" else ""
+    raise TypeError(f"Expected `{name}` to be an int >= 0 or a numpy.random.SeedSequence{also}, "
+                    f"got {type(seed).__name__} {seed!r}")
 
 
 def one_run(
