@@ -145,7 +145,6 @@ def run(setup: DriveSetup = DriveSetup()) -> DriveRun:
 
     gates = {} if setup.gnss_gate is None else {"gnss_pos": setup.gnss_gate,
                                                 "gnss_vel": setup.gnss_gate}
-    tic = time.process_time()
     common = dict(
         mounting=mounting, zupt=setup.zupt, zaru=setup.zaru, nhc=setup.nhc,
         accel_scale=setup.accel_scale, gnss_sigma_scale=setup.gnss_sigma_scale,
@@ -164,6 +163,7 @@ def run(setup: DriveSetup = DriveSetup()) -> DriveRun:
     if setup.noise_from_data:
         tuning = tune_noise(imu, gnss, setup.imu, start="standstills", **common)
         spec = tuning.spec
+    tic = time.process_time()
     lc = loosely_coupled(imu, gnss, spec, outages=outages if setup.with_outages else [],
                          modify_measurements=lock_trigger if jump is not None else None,
                          **common)

@@ -62,7 +62,7 @@ from .realdata import (
     zupt_measurements,
 )
 
-__all__ = ["loosely_coupled", "LooselyCoupled", "gnss_track"]
+__all__ = ["loosely_coupled", "LooselyCoupled", "gnss_track", "confirmed_standstills"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -172,10 +172,28 @@ def gnss_track(gnss: GnssSolution, qualities: Sequence[int] = (Q_FIX, Q_FLOAT), 
                      velocity_time_offset_s=velocity_time_offset_s)
 
 
-def _confirmed(stills: list[tuple[float, float]], gnss: GnssSolution,
-               max_speed_mps: float) -> list[tuple[float, float]]:
-    """The standstills during which no GNSS epoch moves faster than ``max_speed_mps``."""
-    assert gnss.v_n is not None
+def confirmed_standstills(stills: list[tuple[float, float]], gnss: GnssSolution,
+                          max_speed_mps: float) -> list[tuple[float, float]]:
+    """The standstills during which no GNSS epoch moves faster than ``max_speed_mps``.
+
+    Parameters
+    ----------
+    stills : list of (float, float)
+        Stretches at rest as the IMU shows them [s]
+        (:func:`insgnss.align.standstill_intervals`).
+    gnss : GnssSolution
+        With velocities (``v_n``).
+    max_speed_mps : float
+        Horizontal GNSS speed above which a stretch is not at rest [m/s].
+
+    Returns
+    -------
+    list of (float, float)
+        The stretches kept.
+    """
+    if gnss.v_n is None:
+        raise ValueError("Expected a GNSS solution with velocities (`v_n`) to confirm the "
+                         "standstills, got none")
     speed = np.hypot(gnss.v_n[:, 0], gnss.v_n[:, 1])
     keep = []
     for a, b in stills:
@@ -346,7 +364,7 @@ def loosely_coupled(
     stills = standstill_intervals(body.t, body.f, body.omega, standstill_test)
     n_found = len(stills)
     if zupt == "auto" and gnss.v_n is not None:
-        stills = _confirmed(stills, gnss, zupt_max_gnss_speed_mps)
+        stills = confirmed_standstills(stills, gnss, zupt_max_gnss_speed_mps)
     t_lo = body.t0
     t_hi = float(body.t[-1]) if t_end is None else float(t_end)
     if not t_hi > t_lo:
