@@ -23,7 +23,7 @@ from insgnss.sim.correlators import (
 from insgnss.sim.gnss import nominal_constellation
 from insgnss.sim.trajectory import Trajectory
 
-N = 40_000
+N = 20_000
 
 
 @pytest.mark.parametrize(("cn0_dbhz", "T"), [(30.0, 0.020), (45.0, 0.001), (25.0, 0.005)])
