@@ -60,7 +60,8 @@ _E_FRAME_KINDS = frozenset({"gnss_pos", "gnss_vel", "known_point", "zupt"})
 
 
 _UNITS = {"gnss_pos": "m", "gnss_vel": "m/s", "known_point": "m", "zupt": "m/s",
-          "zaru": "rad/s", "heading": "rad", "nhc": "m/s"}
+          "zaru": "rad/s", "heading": "rad", "nhc": "m/s", "pseudorange": "m", "gnss_vel_h": "m/s",
+          "range_rate": "m/s", "odometer": "m/s"}
 
 
 _COMPONENTS = {"zaru": ["x", "y", "z"], "heading": ["yaw"], "nhc": ["lateral", "vertical"]}
@@ -382,14 +383,19 @@ def plot_innovations(result: Any, kinds: Sequence[str] | None = None, *,
             S = np.swapaxes(C, -1, -2) @ S @ C
             names = ["N", "E", "D"]
         bound = np.sqrt(np.maximum(np.einsum("nii->ni", S), 0.0))
-        tb, bb = _break_gaps(rec.t, bound)
+        # several measurements of a kind at one time (one per satellite): each has its
+        # own S, so the bounds are marks at each measurement, not a line through them
+        shared = len(rec.t) > 1 and bool(np.any(np.diff(rec.t) == 0.0))
+        tb, bb = (rec.t, bound) if shared else _break_gaps(rec.t, bound)
+        style: dict[str, Any] = ({"ls": "none", "marker": "_", "ms": 4, "mew": 0.6}
+                                 if shared else {"ls": "--", "lw": 0.7})
         drawn: dict[str, list] = {"innovations": [], "bounds": [], "rejected": []}
         for i in range(nu.shape[1]):
             col = f"C{i}"
             drawn["innovations"] += ax.plot(rec.t, nu[:, i], ".", ms=2, color=col,
-                                            label=names[i])
-            drawn["bounds"] += ax.plot(tb, bb[:, i], "--", lw=0.7, color=col)
-            drawn["bounds"] += ax.plot(tb, -bb[:, i], "--", lw=0.7, color=col)
+                                            label=names[i], zorder=3)
+            drawn["bounds"] += ax.plot(tb, bb[:, i], color=col, alpha=0.6, **style)
+            drawn["bounds"] += ax.plot(tb, -bb[:, i], color=col, alpha=0.6, **style)
         bad = ~rec.accepted
         if np.any(bad):
             for i in range(nu.shape[1]):
