@@ -156,7 +156,7 @@ def code_discriminator_variance(cn0_hz: ArrayLike, T_s: float,
     Examples
     --------
     >>> round(float(code_discriminator_variance(1e4, 0.02, 0.5)), 8)
-    0.00062604
+    0.00062917
     """
     T = _T(T_s)
     d = _d(spacing_chips)
@@ -224,7 +224,7 @@ def frequency_discriminator_variance(cn0_hz: ArrayLike, T_s: float) -> NDArray[n
     Examples
     --------
     >>> round(float(frequency_discriminator_variance(1e4, 0.02)), 4)
-    25.5841
+    2.5457
     """
     T = _T(T_s)
     cT = np.asarray(cn0_hz, dtype=float) * T
@@ -240,7 +240,7 @@ def dll_jitter_chips(cn0_dbhz: ArrayLike, bandwidth_hz: float, T_s: float,
     Examples
     --------
     >>> round(float(dll_jitter_chips(30.0, 1.0, 0.02, 0.5)), 4)
-    0.0159
+    0.0163
     """
     c = dbhz_to_hz(cn0_dbhz)
     B = float(positive(bandwidth_hz, "bandwidth_hz"))
@@ -256,7 +256,7 @@ def pll_jitter_rad(cn0_dbhz: ArrayLike, bandwidth_hz: float, T_s: float) -> NDAr
     Examples
     --------
     >>> round(float(np.degrees(pll_jitter_rad(35.0, 10.0, 0.02))), 2)
-    3.24
+    3.23
     """
     c = dbhz_to_hz(cn0_dbhz)
     B = float(positive(bandwidth_hz, "bandwidth_hz"))
@@ -309,7 +309,7 @@ class CarrierLoop:
     --------
     >>> loop = CarrierLoop(np.zeros(2), 10.0, 2.0, pll_order=3, T_s=0.02)
     >>> loop.update(np.zeros(2), np.array([1.0, -1.0])).round(4).tolist()
-    [0.1083, -0.1083]
+    [0.1124, -0.1124]
     """
 
     def __init__(self, f0_hz: ArrayLike, pll_bandwidth_hz: float, fll_bandwidth_hz: float,

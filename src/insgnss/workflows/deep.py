@@ -689,7 +689,7 @@ class KinematicFilter:
     Examples
     --------
     >>> kf = KinematicFilter(np.array([6.4e6, 0, 0]), np.zeros(3), 0.0, 0.0,
-    ...                      (1.0, 0.1, 0.1, 1.0, 0.1), 1.0, TCXO)
+    ...                      (1.0, 0.1, 0.1, 1.0, 0.1), 1.0, TRACKING_TCXO)
     >>> kf.predict(0.02)
     >>> kf.x.shape
     (11,)
