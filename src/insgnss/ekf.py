@@ -38,9 +38,9 @@ Times: a measurement applies at the filter's time if it is within
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -1147,6 +1147,7 @@ class ErrorStateEKF:
         *,
         record_interval_s: float = 1.0,
         output_every: int = 1,
+        output_interval_s: float = 0.0,
         outages: Sequence[tuple[float, float]] = (),
         outage_kinds: Sequence[str] = ("gnss_pos", "gnss_vel", "gnss_vel_h"),
         store_smoother: bool = False,
@@ -1171,6 +1172,12 @@ class ErrorStateEKF:
             the sigma envelope during outages); 0 records at measurements only.
         output_every : int
             Decimation of the IMU-rate navigation output.
+        output_interval_s : float
+            0 (default): the navigation output ``result.nav`` at IMU rate (every
+            ``output_every``-th sample); > 0: only the solution at the records
+            whose time since the start is a multiple of it [s] (with
+            ``record_interval_s=1`` and ``output_interval_s=1``, one row a second:
+            the output of a long run in bounded memory).
         outages : sequence of (start, end)
             GNSS outage windows [s]: measurements of ``outage_kinds`` inside
             them are withheld (the withheld ones are counted in the result).
@@ -1201,8 +1208,26 @@ class ErrorStateEKF:
         """
         return runner.run(self, t, dtheta_p, dv_p, measurements,
                           record_interval_s=record_interval_s, output_every=output_every,
-                          outages=outages, outage_kinds=outage_kinds,
+                          output_interval_s=output_interval_s, outages=outages,
+                          outage_kinds=outage_kinds,
                           store_smoother=store_smoother, check_units=check_units,
                           max_gap_s=max_gap_s, imu_gaps=imu_gaps,
                           gap_force_sigma_mps2=gap_force_sigma_mps2,
                           gap_rate_sigma_radps=gap_rate_sigma_radps)
+
+    def run_chunks(self, chunks: Iterable[runner.Chunk | tuple], **options: Any
+                   ) -> FilterResult:
+        """:meth:`run` over data in consecutive chunks: :func:`insgnss.runner.run_chunks`.
+
+        ``chunks`` yields ``(t, dtheta_p, dv_p[, measurements])`` in time order (each
+        measurement with the chunk whose span holds it); the keywords are those of
+        :meth:`run`. The result equals that of :meth:`run` on all the data at once,
+        with one chunk in memory at a time.
+        """
+        return runner.run_chunks(self, chunks, **options)
+
+    def stream(self, chunks: Iterable[runner.Chunk | tuple], **options: Any
+               ) -> Iterator[FilterResult]:
+        """:meth:`run_chunks`, yielding each chunk's records as a :class:`FilterResult`
+        (:func:`insgnss.runner.stream`; :func:`insgnss.runner.concatenate` joins them)."""
+        return runner.stream(self, chunks, **options)

@@ -66,7 +66,6 @@ from .attitude import (
     FrameRotationZ,
     cross,
     dcm_to_euler,
-    dcm_to_quat,
     euler_to_dcm,
     quat_cumprod,
     quat_from_rotvec,
@@ -631,6 +630,29 @@ def _gravity_i(gravitation: GravityFn | None, r_i: NDArray, C_ei: FrameRotationZ
 _PASS = 8192
 
 
+def _quat_of_dcm(C: NDArray) -> NDArray:
+    """The unit quaternion ``[x, y, z, w]`` of a rotation matrix (3, 3), Shepperd's
+    method (the largest of the four squared components first); unchecked."""
+    (a, b, c), (d, e, f), (g, h, i) = C.tolist()
+    tr = a + e + i
+    k = max(tr, a, e, i)
+    if k == tr:
+        w = 0.5 * math.sqrt(1.0 + tr)
+        q = [(h - f) / (4 * w), (c - g) / (4 * w), (d - b) / (4 * w), w]
+    elif k == a:
+        x = 0.5 * math.sqrt(1.0 + a - e - i)
+        q = [x, (b + d) / (4 * x), (c + g) / (4 * x), (h - f) / (4 * x)]
+    elif k == e:
+        y = 0.5 * math.sqrt(1.0 - a + e - i)
+        q = [(b + d) / (4 * y), y, (f + h) / (4 * y), (c - g) / (4 * y)]
+    else:
+        z = 0.5 * math.sqrt(1.0 - a - e + i)
+        q = [(c + g) / (4 * z), (f + h) / (4 * z), z, (d - b) / (4 * z)]
+    out = np.array(q)
+    out /= math.sqrt(float(out @ out))
+    return out
+
+
 def _turned_dcm(q: NDArray, cos: NDArray, sin: NDArray, out: NDArray) -> None:
     """``out[k] = R_3(theta_k) C(q_k)``: the rotation matrices (n, 3, 3) of unit
     quaternions ``q`` (4, n, scalar last) turned by the frame rotations of
@@ -884,17 +906,72 @@ class _Nodes:
         return out.reshape(3, -1)[:, : self._n]
 
 
-def _normal_gradient(r: NDArray) -> NDArray:
-    """The gradient (3, 3) of the normal gravitation at one position ``r`` (3,) [1/s^2]:
-    the complex-step derivative of :func:`insgnss.earth.gravitation_xyz` (exact to
-    float precision), as :func:`insgnss.earth.gravitation_gradient_e` without its
-    input checks."""
+def _normal_value_and_gradient(r: NDArray) -> tuple[NDArray, NDArray]:
+    """The normal gravitation (3,) [m/s^2] and its gradient (3, 3) [1/s^2] at one
+    position ``r`` (3,): one complex-step evaluation of
+    :func:`insgnss.earth.gravitation_xyz` (the gradient exact to float precision, as
+    :func:`insgnss.earth.gravitation_gradient_e`, without its input checks)."""
     h = 1e-20 * earth.A
     rc = np.empty((3, 3), dtype=np.complex128)
     rc[:] = r[:, None]  # column j: r + i h e_j
     rc[[0, 1, 2], [0, 1, 2]] += 1j * h
-    gx, gy, gz = earth.gravitation_xyz(rc[0], rc[1], rc[2])
-    return np.array([gx.imag, gy.imag, gz.imag]) / h
+    g = np.array(earth.gravitation_xyz(rc[0], rc[1], rc[2]))
+    return g[:, 0].real.copy(), g.imag / h
+
+
+def _normal_gradient(r: NDArray) -> NDArray:
+    """The gradient (3, 3) of the normal gravitation at one position ``r`` (3,) [1/s^2]."""
+    return _normal_value_and_gradient(r)[1]
+
+
+#: Largest contraction bound ``kappa`` (:func:`_picard_block`) of a block integrated on
+#: the fine grid alone (:func:`_short_block`): 1e-4, blocks up to 7.7 s
+_SHORT_KAPPA = 1e-4
+
+
+def _short_block(
+    r0: NDArray, v0: NDArray, dv_i: NDArray, dt: NDArray, kappa: float
+) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray] | None:
+    """:func:`_normal_block` for a short block (``kappa`` below :data:`_SHORT_KAPPA`),
+    on the fine grid: a pass with the gravitation of the start, the field
+    linearised about the middle midpoint of that pass, a pass with it, the fine
+    gravitation there, and (if needed) the Newton step; then the final pass."""
+    m = len(dt)
+    V = np.empty((3, m + 1))
+    R = np.empty((3, m + 1))
+    half_dt = 0.5 * dt
+    dt_8 = dt * dt / 8.0
+    g0 = np.array(earth.gravitation_xyz(r0[0:1], r0[1:2], r0[2:3]))  # (3, 1)
+    w = g0 * dt
+    w += dv_i
+    r_mid = _kinematics(r0, v0, w, half_dt, dt_8, V, R)
+    p = r_mid[:, m // 2].copy()
+    g_p, G = _normal_value_and_gradient(p)
+    r_mid -= p[:, None]
+    g = G @ r_mid
+    g += g_p[:, None]
+    w = g * dt
+    w += dv_i
+    r_mid = _kinematics(r0, v0, w, half_dt, dt_8, V, R)
+    g_b = np.array(earth.gravitation_xyz(r_mid[0], r_mid[1], r_mid[2]))
+    g -= g_b  # -d
+    change = float(np.abs(g).max()) * _NORM_PER_MAX_COMPONENT
+    if kappa * change <= _G_TOL:
+        g = g_b
+    else:  # the Newton step on the fine grid
+        V2 = np.empty((3, m + 1))
+        R2 = np.empty((3, m + 1))
+        g *= dt
+        c = G @ _kinematics(_ZERO3, _ZERO3, g, half_dt, dt_8, V2, R2)
+        change = float(np.abs(c).max()) * _NORM_PER_MAX_COMPONENT
+        if (kappa / (1.0 - kappa) + _COARSE_REL_ERR) * change > _G_TOL:
+            return None
+        g = g_b
+        g -= c
+    w = g * dt
+    w += dv_i
+    r_mid = _kinematics(r0, v0, w, half_dt, dt_8, V, R)
+    return R[:, 1:], V[:, 1:], g[:, -1].copy(), r_mid[:, -1].copy(), g
 
 
 def _normal_block(
@@ -1011,7 +1088,12 @@ def _picard_block(
     number of fine gravitation evaluations (-1 if not converged in 30).
     """
     if gravitation is None:
-        out = _normal_block(r0, v0, dv_i, dt, g_ref)
+        T = float(dt.sum())
+        kappa = _GM_SAFE / float(r0 @ r0) ** 1.5 * T * T
+        if kappa <= _SHORT_KAPPA:
+            out = _short_block(r0, v0, dv_i, dt, kappa)
+        else:
+            out = _normal_block(r0, v0, dv_i, dt, g_ref)
         if out is not None:
             return out[0], out[1], out[2], out[3], 1
     C_ei_mid = FrameRotationZ(theta_mid)
@@ -1168,7 +1250,7 @@ def integrate_unchecked(
 
     # attitude chain in the batch's inertial frame (i = e at state.t)
     q = np.empty((4, n + 1))
-    q[:, 0] = dcm_to_quat(state.C_pe)
+    q[:, 0] = _quat_of_dcm(state.C_pe)
     q[:, 1:] = quat_from_rotvec(phi)
     q = quat_cumprod(q)
     q /= np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
