@@ -26,7 +26,7 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validate import as_array, increasing_times, positive, time_windows
+from ._validate import as_array, increasing_times, num, positive, time_windows
 from .errors import StateLayout
 from .gating import Gate, known_kinds
 from .measurements import TIME_TOLERANCE_S, Measurement, correct_state
@@ -667,7 +667,7 @@ class _Run:
         t_prev = kf.t if tail is None else float(tail[0][-1])
         if t[0] <= t_prev:
             what = "the filter time" if tail is None else "the previous chunk's last time"
-            raise ValueError(f"Expected `t[0]` > {what} {t_prev!r}, got {t[0]!r}")
+            raise ValueError(f"Expected `t[0]` > {what} {num(t_prev)}, got {num(t[0])}")
         max_gap_s = self.max_gap_s
         if self.bridge:
             t, dth, dv, gaps, gap_dw, gap_df = bridge_gaps(t_prev, t, dth, dv, max_gap_s)
