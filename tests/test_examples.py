@@ -207,22 +207,24 @@ def test_local_ned_offsets():
     assert heading == pytest.approx(np.radians(30.0), abs=1e-3)
 
 
-def test_station_spp():
+def test_station_spp(capsys):
     """Issue 13's figures on the two GEONET stations (RTKLIB on 0759: 0.52 m horizontal,
-    1.21 m 3-D with broadcast ionosphere and Saastamoinen; 14.47 m down without
-    corrections); the tightly coupled filter no worse than single-point and within its
-    3 sigma. The script's last line is the figure of record."""
-    r = load("station_spp").main(verbose=False)
+    1.21 m 3-D with broadcast ionosphere and Saastamoinen, 3.05 m iono-free; 14.47 m down
+    without corrections); RTKLIB's own models in our solver reproduce its iono-free figure
+    to 0.015 m, and the common per-satellite biases explain the rest of the iono-free
+    error; the tightly coupled filter no worse than single-point and within its 3 sigma.
+    The script's last line is the figure of record."""
+    r = load("station_spp").main(verbose=True)
     assert r["spp_horizontal_rms_m"] <= 0.5
     assert r["results"]["0759"]["klobuchar+saastamoinen"]["rms_3d_m"] <= 1.2
     assert r["results"]["0759"]["none"]["mean_ned_m"][2] < -12.0
     for st in ("0759", "3040"):
         assert r["results"][st]["iono-free+saastamoinen, smoothed 600 s"]["rms_3d_m"] <= 3.0
+    assert abs(r["rtklib_models"][("0759", "iono-free")]["rms_3d_m"] - 3.05) < 0.015
+    assert r["common_biases_removed"]["0759"]["rms_3d_m"] < 2.0
     t = r["tight"]["0759"]
     assert t["rms_3d_m"] <= t["spp_rms_3d_m"] and t["max_error_over_sigma"] <= 3.0
     assert t["velocity_rms_mps"] < 0.05
-    out = subprocess.run([sys.executable, str(EXAMPLES / "station_spp.py")],
-                         capture_output=True, text=True, timeout=300)
-    last = out.stdout.strip().splitlines()[-1]
-    assert out.returncode == 0 and last.startswith("spp_horizontal_rms_m=")
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert last.startswith("spp_horizontal_rms_m=")
     assert float(last.split("=")[1]) == pytest.approx(r["spp_horizontal_rms_m"], abs=5e-4)
