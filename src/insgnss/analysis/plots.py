@@ -43,7 +43,6 @@ if TYPE_CHECKING:  # pragma: no cover
 Artists = dict[str, Any]
 
 __all__ = [
-    "Artists",
     "local_ned",
     "plot_trajectory",
     "plot_errors",
