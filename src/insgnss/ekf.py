@@ -44,7 +44,9 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import LinAlgError, cho_factor, cho_solve, solve_triangular
+from scipy.linalg.lapack import dpotrf as _potrf
+from scipy.linalg.lapack import dpotrs as _potrs
+from scipy.linalg.lapack import dtrtrs as _trtrs
 from scipy.signal import lfilter
 
 from . import earth, runner
@@ -550,23 +552,42 @@ def joseph_update(
         K = PHt / s
         dx = K @ nu
         nis = float(nu[0] ** 2 / s)
-        IKH = np.eye(P.shape[0]) - K @ H
-        P_new = IKH @ P @ IKH.T + K @ R @ K.T
-        return KalmanUpdate(x + dx, 0.5 * (P_new + P_new.T), S, dx, nis)
-    try:
-        c = cho_factor(S, lower=True, check_finite=False)
-    except LinAlgError:
-        raise np.linalg.LinAlgError(
-            "Kalman update: innovation covariance S is not positive definite "
-            f"(eigenvalues {np.linalg.eigvalsh(S)})"
-        ) from None
-    Sinv_nu = cho_solve(c, nu, check_finite=False)
-    nis = float(nu @ Sinv_nu)
-    K = cho_solve(c, PHt.T, check_finite=False).T
-    dx = K @ nu
-    IKH = np.eye(P.shape[0]) - K @ H
-    P_new = IKH @ P @ IKH.T + K @ R @ K.T
-    return KalmanUpdate(x + dx, 0.5 * (P_new + P_new.T), S, dx, nis)
+    else:
+        # the Cholesky factor and solves of scipy.linalg.cho_factor / cho_solve, called
+        # through LAPACK directly (their wrappers cost more than the 3 x 3 solve)
+        c, info = _potrf(S, lower=1, clean=1, overwrite_a=0)
+        if info != 0:
+            raise np.linalg.LinAlgError(
+                "Kalman update: innovation covariance S is not positive definite "
+                f"(eigenvalues {np.linalg.eigvalsh(S)})"
+            )
+        rhs = np.empty((len(nu), 1 + PHt.shape[0]), order="F")
+        rhs[:, 0] = nu
+        rhs[:, 1:] = PHt.T
+        sol, info = _potrs(c, rhs, lower=1)
+        nis = float(nu @ sol[:, 0])
+        K = sol[:, 1:].T
+        dx = K @ nu
+    IKH = -(K @ H)
+    IKH.flat[:: IKH.shape[0] + 1] += 1.0
+    KR = K @ R
+    P_new = IKH @ P @ IKH.T
+    P_new += KR @ K.T
+    P_new += P_new.T
+    P_new *= 0.5
+    return KalmanUpdate(x + dx, P_new, S, dx, nis)
+
+
+def _whitened(R: NDArray, nu: NDArray) -> NDArray:
+    """``L^-1 nu`` for the Cholesky factor ``L`` of ``R`` (``R = L L^T``)."""
+    if R.shape == (1, 1):
+        return nu / np.sqrt(R[0, 0])
+    L, info = _potrf(R, lower=1, clean=1, overwrite_a=0)
+    if info != 0:
+        raise np.linalg.LinAlgError("Expected a measurement covariance R that is positive "
+                                    f"definite, got eigenvalues {np.linalg.eigvalsh(R)}")
+    out, info = _trtrs(L, nu, lower=1)
+    return out
 
 
 @dataclass
@@ -1078,7 +1099,7 @@ class ErrorStateEKF:
         new = joseph_update(self.x, self._P, nu, H, R)
         S, nis = new.S, new.nis
         kind = measurement.kind
-        whitened = solve_triangular(np.linalg.cholesky(R), nu, lower=True)
+        whitened = _whitened(R, nu)
         action = self.gate.decide(kind, nis, whitened)
         widening = None
         if action in ("fade", "recover"):

@@ -930,10 +930,10 @@ _SHORT_KAPPA = 1e-4
 
 
 def _short_block(
-    r0: NDArray, v0: NDArray, dv_i: NDArray, dt: NDArray, kappa: float
+    r0: NDArray, v0: NDArray, dv_i: NDArray, dt: NDArray, g_ref: NDArray, kappa: float
 ) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray] | None:
     """:func:`_normal_block` for a short block (``kappa`` below :data:`_SHORT_KAPPA`),
-    on the fine grid: a pass with the gravitation of the start, the field
+    on the fine grid: a pass with the gravitation ``g_ref`` of the start, the field
     linearised about the middle midpoint of that pass, a pass with it, the fine
     gravitation there, and (if needed) the Newton step; then the final pass."""
     m = len(dt)
@@ -941,8 +941,7 @@ def _short_block(
     R = np.empty((3, m + 1))
     half_dt = 0.5 * dt
     dt_8 = dt * dt / 8.0
-    g0 = np.array(earth.gravitation_xyz(r0[0:1], r0[1:2], r0[2:3]))  # (3, 1)
-    w = g0 * dt
+    w = g_ref[:, None] * dt  # the gravitation at (or half an interval before) the start
     w += dv_i
     r_mid = _kinematics(r0, v0, w, half_dt, dt_8, V, R)
     p = r_mid[:, m // 2].copy()
@@ -1091,7 +1090,7 @@ def _picard_block(
         T = float(dt.sum())
         kappa = _GM_SAFE / float(r0 @ r0) ** 1.5 * T * T
         if kappa <= _SHORT_KAPPA:
-            out = _short_block(r0, v0, dv_i, dt, kappa)
+            out = _short_block(r0, v0, dv_i, dt, g_ref, kappa)
         else:
             out = _normal_block(r0, v0, dv_i, dt, g_ref)
         if out is not None:
