@@ -33,7 +33,8 @@ accumulations, 100 Hz IMU, wall clock) and, as the last line,
 ``deep_threshold_gain_db=<number>``: scalar minus deep threshold, receiver
 criterion.
 
-Run: ``python examples/deeply_coupled.py [--runs N] [--short] [--out DIR]``.
+Run: ``python examples/deeply_coupled.py [--runs N] [--short] [--detector baseline|sensitive]
+[--out DIR]``.
 ``main()`` writes plots only with ``plot=True``.
 """
 
@@ -48,8 +49,22 @@ from typing import Any
 
 import numpy as np
 
+from insgnss.gnss.tracking import LockDetector
 from insgnss.imu import INDUSTRIAL, TACTICAL
-from insgnss.workflows.deep import METHODS, TrackingRun, lock_loss_cn0, make_scenario, run_tracking
+from insgnss.workflows.deep import (
+    METHODS,
+    DeepConfig,
+    TrackingRun,
+    lock_loss_cn0,
+    make_scenario,
+    run_tracking,
+)
+
+#: The lock detectors compared: the baseline (code lock lost below 15 dB-Hz of C/N0
+#: estimated over 1 s, regained above 18) and a more sensitive one (12 / 14 dB-Hz over
+#: 3 s: noise alone reads 0 +- 2.9 Hz, so 12 dB-Hz = 15.8 Hz is 5.5 sigma above it).
+DETECTORS = {"baseline": DeepConfig(),
+             "sensitive": DeepConfig(lock=LockDetector(12.0, 14.0, 0.5), cn0_tau_s=3.0)}
 
 NAME = "deeply_coupled"
 
@@ -82,11 +97,15 @@ def main(
     *,
     n_runs: int = 10,
     short: bool = False,
+    detector: str = "baseline",
     plot: bool = False,
     out_dir: str | os.PathLike | None = None,
     verbose: bool = True,
 ) -> dict[str, Any]:
     """Run the three scenarios for the four methods; print the table; return the numbers.
+
+    ``detector``: ``"baseline"`` or ``"sensitive"`` (:data:`DETECTORS`), the same
+    for all four receivers.
 
     ``short=True`` (for the test suite, < 60 s): 2 runs per method, a 1.5 dB/s
     ramp from 36 dB-Hz, a 12 s manoeuvre, a 24 s drive with 8 s of attenuation,
@@ -105,6 +124,9 @@ def main(
         ``runtime_s``, ``files``.
     """
     t_start = time.perf_counter()
+    if detector not in DETECTORS:
+        raise ValueError(f"Expected `detector` one of {sorted(DETECTORS)}, got {detector!r}")
+    cfg = DETECTORS[detector]
     if short:
         n_runs = min(n_runs, 2)
         ramp = dict(cn0_start_dbhz=36.0, ramp_start_s=3.0, ramp_db_per_s=1.5, cn0_end_dbhz=10.0)
@@ -112,7 +134,7 @@ def main(
     else:
         ramp = dict(cn0_start_dbhz=45.0, ramp_start_s=10.0, ramp_db_per_s=0.5, cn0_end_dbhz=8.0)
         man_s, canyon_kw, speed_s = 40.0, dict(duration_s=80.0, canyon=(20.0, 50.0, 25.0)), 60.0
-    out: dict[str, Any] = {"n_runs": n_runs, "ramp": ramp}
+    out: dict[str, Any] = {"n_runs": n_runs, "ramp": ramp, "detector": detector}
     thr: dict[str, list[float]] = {m: [] for m in METHODS}
     thr_code: dict[str, list[float]] = {m: [] for m in METHODS}
     pos30: dict[str, list[float]] = {m: [] for m in METHODS}
@@ -121,13 +143,14 @@ def main(
     for r in range(n_runs):
         sc = make_scenario("ramp", rng=seed + r, **ramp)  # type: ignore[arg-type]
         for method in METHODS:
-            run = run_tracking(sc, method, rng=1000 + seed + r)  # type: ignore[arg-type]
+            run = run_tracking(sc, method, config=cfg,  # type: ignore[arg-type]
+                               rng=1000 + seed + r)
             thr[method].append(lock_loss_cn0(run))
             thr_code[method].append(lock_loss_cn0(run, criterion="code"))
             pos30[method].append(_pos_rms(run, run.cn0_dbhz.mean(axis=1) >= 30.0))
             ramp_runs[method].append(run)
         sc_m = make_scenario("ramp", imu=INDUSTRIAL, rng=seed + r, **ramp)  # type: ignore[arg-type]
-        mems.append(lock_loss_cn0(run_tracking(sc_m, "deep", rng=1000 + seed + r)))
+        mems.append(lock_loss_cn0(run_tracking(sc_m, "deep", config=cfg, rng=1000 + seed + r)))
     out["thresholds"] = thr
     out["threshold"] = {m: median_and_se(thr[m]) for m in METHODS}
     out["threshold_code"] = {m: median_and_se(thr_code[m]) for m in METHODS}
@@ -143,7 +166,7 @@ def main(
         out[key] = {}
         runs_bc[key] = {}
         for method in METHODS:
-            run = run_tracking(sc, method, rng=2000 + seed)  # type: ignore[arg-type]
+            run = run_tracking(sc, method, config=cfg, rng=2000 + seed)  # type: ignore[arg-type]
             lk = run.code_lock & run.detector_lock
             out[key][method] = {"pos_rms": _pos_rms(run, np.ones(len(run.t), dtype=bool)),
                                 "min_tracked": int(lk.sum(axis=1).min()),
@@ -179,7 +202,8 @@ def _print(out: dict[str, Any]) -> None:
     r = out["ramp"]
     print(f"Deep coupling: 10 satellites, T = 20 ms, tactical IMU at 100 Hz; ramp from "
           f"{r['cn0_start_dbhz']:.0f} dB-Hz at {r['ramp_db_per_s']} dB/s, {out['n_runs']} runs "
-          f"per method; manoeuvre peak {out['peak_accel_mps2'] / 9.81:.1f} g at 30 dB-Hz")
+          f"per method, {out['detector']} lock detector; manoeuvre peak "
+          f"{out['peak_accel_mps2'] / 9.81:.1f} g at 30 dB-Hz")
     print("method   threshold [dB-Hz]    code-lock thr.    pos RMS [m]   manoeuvre:       "
           "canyon:")
     print("         receiver (50 %)      (runs never lost) C/N0>=30     pos RMS  min sats "
@@ -294,9 +318,11 @@ def _cli(argv: Sequence[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--runs", type=int, default=10)
     ap.add_argument("--short", action="store_true")
+    ap.add_argument("--detector", choices=sorted(DETECTORS), default="baseline")
     ap.add_argument("--out", default=None, help="folder for the plots")
     args = ap.parse_args(argv)
-    return main(args.seed, n_runs=args.runs, short=args.short, plot=True, out_dir=args.out)
+    return main(args.seed, n_runs=args.runs, short=args.short, detector=args.detector, plot=True,
+                out_dir=args.out)
 
 
 if __name__ == "__main__":

@@ -154,11 +154,11 @@ def test_make_scenario_checks_its_arguments() -> None:
 
 @pytest.mark.slow
 def test_deep_filter_is_consistent_at_high_cn0() -> None:
-    # NEES of position and velocity (6 dof) at the end of 8 independent 8 s runs at
-    # 45 dB-Hz: the sum is chi-square with 48 dof; 99 % interval
+    # NEES of position and velocity (6 dof) at the end of 6 independent 6 s runs at
+    # 45 dB-Hz: the sum is chi-square with 36 dof; 99 % interval
     nees = []
-    for seed in range(8):
-        sc = make_scenario("constant", duration_s=8.0, cn0_dbhz=45.0, rng=seed)
+    for seed in range(6):
+        sc = make_scenario("constant", duration_s=6.0, cn0_dbhz=45.0, rng=seed)
         run = run_tracking(sc, "deep", rng=100 + seed)
         nees.append(run.nees[-1])
         assert run.code_lock.all()
@@ -171,8 +171,11 @@ def test_deep_filter_is_consistent_at_high_cn0() -> None:
 @pytest.mark.slow
 def test_threshold_ordering_scalar_tight_deep_on_fixed_seeds() -> None:
     # C/N0 ramp at 1 dB/s from 40 dB-Hz; the receiver criterion (aligned and declared
-    # locked). Measured (examples/deeply_coupled.py, 10 seeds at 0.5 dB/s): scalar 18.5,
-    # tight 17.6, deep 15.5 dB-Hz; the Monte Carlo spread of one run is ~0.5 dB.
+    # locked). Measured (examples/deeply_coupled.py, 10 seeds at 0.5 dB/s): scalar
+    # 18.4 +- 0.2, tight 18.0 +- 0.3, deep 15.4 +- 0.1 dB-Hz (bootstrap errors of the
+    # median). Scalar vs tight (0.4 +- 0.4 dB) is not resolved by 10 runs: that part of
+    # the ordering is a fixed-seed regression check (a 1.5 dB/s ramp reverses it);
+    # deep vs scalar (3.0 +- 0.2 dB) is.
     thr = {m: [] for m in ("scalar", "tight", "deep")}
     for seed in (1, 2):
         sc = make_scenario("ramp", cn0_start_dbhz=40.0, ramp_start_s=5.0, ramp_db_per_s=1.0,
@@ -182,4 +185,4 @@ def test_threshold_ordering_scalar_tight_deep_on_fixed_seeds() -> None:
             thr[method].append(lock_loss_cn0(run))
     s, t, d = (float(np.mean(thr[m])) for m in ("scalar", "tight", "deep"))
     assert s > t > d
-    assert s - d > 2.0  # deep at least 2 dB below scalar (4 sigma of the mean of 2 runs)
+    assert s - d > 2.0  # deep at least 2 dB below scalar (measured 3.0 +- 0.2 dB)

@@ -1,4 +1,4 @@
-"""Simulated GPS L1 C/A correlator outputs (early, prompt, late) from true and NCO signal parameters.
+"""Simulated GPS L1 C/A correlator outputs (early, prompt, late) from true and NCO parameters.
 
 No sampled RF signal: each coherent accumulation of length ``T`` is computed
 in closed form from the tracking errors over the interval, the standard way
@@ -287,8 +287,8 @@ class CorrelatorBank:
             normals = rng.standard_normal(shape + (2, 2, 3))  # (..., half, re/im, tap)
         z = normals @ self._Lt
         taps1 = Rk * h1[..., None] + (z[..., 0, 0, :] + 1j * z[..., 0, 1, :])
-        taps2 = Rk * np.broadcast_to(h2, shape)[..., None] + (z[..., 1, 0, :]
-                                                               + 1j * z[..., 1, 1, :])
+        h2 = h2 if np.shape(h2) == shape else np.broadcast_to(h2, shape)
+        taps2 = Rk * h2[..., None] + (z[..., 1, 0, :] + 1j * z[..., 1, 1, :])
         total = taps1 + taps2
         halves = np.stack([taps1[..., 1], taps2[..., 1]], axis=-1)
         return Accumulations(early=total[..., 0], prompt=total[..., 1], late=total[..., 2],

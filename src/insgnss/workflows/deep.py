@@ -274,7 +274,10 @@ def make_scenario(
     if duration_s is None:
         duration_s = {"ramp": ramp_start_s + (cn0_start_dbhz - cn0_end_dbhz) / ramp_db_per_s,
                       "manoeuvre": 40.0, "canyon": 80.0, "constant": 30.0}[kind]
-    duration_s = float(duration_s)
+    duration_s = round(float(duration_s) / T_s) * T_s  # whole accumulations
+    if duration_s < T_s:
+        raise ValueError(f"Expected `duration_s` of at least one accumulation ({num(T_s)} s), "
+                         f"got {num(duration_s)}")
     per_half = imu_rate_hz * T_s / 2.0
     if abs(per_half - round(per_half)) > 1e-9 or round(per_half) < 1:
         raise ValueError(f"Expected `imu_rate_hz` * `T_s` / 2 a whole number (IMU samples at the "
@@ -543,6 +546,7 @@ class InsTrackingFilter:
         lay = self.layout
         self.P = as_array(P0, "P0", (lay.dim, lay.dim)).copy()
         self.x = np.zeros(lay.dim)
+        self._eye = np.eye(lay.dim)
         self.clk = np.array(clock0, dtype=float)
         self.imu, self.clock = imu, clock
         self.imu_t, self.dth, self.dv = imu_t, dtheta_p, dv_p
@@ -642,10 +646,11 @@ class InsTrackingFilter:
         # runs once per accumulation: scipy's per-call overhead would dominate)
         Hj = -H
         PHt = self.P @ Hj.T
-        S = Hj @ PHt + np.diag(R_diag)
+        S = Hj @ PHt
+        S.flat[:: len(R_diag) + 1] += R_diag
         K = np.linalg.solve(S, PHt.T).T
         self.x = self.x + K @ nu
-        IKH = np.eye(len(self.x)) - K @ Hj
+        IKH = self._eye - K @ Hj
         P = IKH @ self.P @ IKH.T + (K * R_diag) @ K.T
         self.P = 0.5 * (P + P.T)
 
@@ -1023,8 +1028,8 @@ def run_tracking(
         # per-satellite innovation screen against S = H P H^T + R
         nu_r = y_rho - rho_p
         nu_v = y_rate - rate_p
-        S_r = np.einsum("ij,jk,ik->i", Hr, P, Hr) + v_rho
-        S_v = np.einsum("ij,jk,ik->i", Hv, P, Hv) + v_rate
+        S_r = ((Hr @ P) * Hr).sum(axis=1) + v_rho
+        S_v = ((Hv @ P) * Hv).sum(axis=1) + v_rate
         ok_r = use & (nu_r * nu_r < gate2 * S_r)
         ok_v = use & (nu_v * nu_v < gate2 * S_v)
         if ok_r.any() or ok_v.any():
