@@ -1102,6 +1102,24 @@ def transition_over(
     return Discrete(Phi.reshape(lead + Phi.shape[-2:]), Qd.reshape(lead + Qd.shape[-2:]))
 
 
+def _gravity_gradient(r_e: NDArray) -> NDArray:
+    """:func:`insgnss.earth.gravity_gradient_e` of valid positions (..., 3), without its
+    input checks: the complex-step derivative of :func:`insgnss.earth.gravitation_xyz`
+    in the three directions at once, minus ``Omega Omega``."""
+    h = 1e-20 * earth.A
+    rc = np.empty((3,) + r_e.shape, dtype=np.complex128)
+    rc[:] = r_e
+    for j in range(3):
+        rc[j, ..., j] += 1j * h
+    g = earth.gravitation_xyz(rc[..., 0], rc[..., 1], rc[..., 2])  # g[i][j, ...]
+    out = np.empty(r_e.shape + (3,))
+    for i in range(3):
+        out[..., i, :] = np.moveaxis(g[i].imag, 0, -1)
+    out /= h
+    out -= _OMEGA2
+    return out
+
+
 #: Sub-intervals discretised per vectorised pass: larger stacks of 15 x 15
 #: matrices fall out of the CPU caches and get slower per matrix.
 _CHUNK = 256
@@ -1151,7 +1169,7 @@ def transition_unchecked(
     betas = _betas(imu, gravity)
     gradient = None
     if include_gamma and "dx_e" in layout and "dv_e" in layout:
-        gradient = earth.gravity_gradient_e(r_e)  # one call for all: its cost is per call
+        gradient = _gravity_gradient(r_e)  # one call for all: its cost is per call
 
     def piece(b: slice, k: slice) -> Discrete:
         G, Qc = _noise(layout, C_pe[b, k], imu, gravity)

@@ -577,7 +577,7 @@ def _corrected(
     dtheta: NDArray, dv: NDArray, dtheta_prev: NDArray, dv_prev: NDArray
 ) -> tuple[NDArray, NDArray]:
     """Coning-corrected rotation vector and rotation/sculling-corrected dv, (3, ...)."""
-    if dtheta.ndim == 1:  # one interval (the step API)
+    if dtheta.ndim == 1 or dtheta.shape[1] < _PASS:  # one interval, or a short series
         phi = dtheta + cross(dtheta_prev, dtheta) / 12.0
         th_x_dv = cross(dtheta, dv)
         dvc = (
@@ -650,6 +650,18 @@ def _quat_of_dcm(C: NDArray) -> NDArray:
         q = [(c + g) / (4 * z), (f + h) / (4 * z), z, (d - b) / (4 * z)]
     out = np.array(q)
     out /= math.sqrt(float(out @ out))
+    return out
+
+
+def _turned(C_ei: FrameRotationZ, x_i: NDArray) -> NDArray:
+    """``C_ei x_i`` of a component-first series (3, n), as an (n, 3) series."""
+    c, s = C_ei.cos, C_ei.sin
+    out = np.empty((x_i.shape[1], 3))
+    np.multiply(c, x_i[0], out=out[:, 0])
+    out[:, 0] += s * x_i[1]
+    np.multiply(c, x_i[1], out=out[:, 1])
+    out[:, 1] -= s * x_i[0]
+    out[:, 2] = x_i[2]
     return out
 
 
@@ -1284,8 +1296,8 @@ def integrate_unchecked(
     # back to e: r_e = C_ei r_i, v_e = C_ei (v_i - w x r_i), q_pe = q(C_ei) * q_pi
     C_ei = FrameRotationZ(theta)
     v_i -= cross(_W_E, r_i)
-    r_e = C_ei.apply(r_i.T, axis=-1)
-    v_e = C_ei.apply(v_i.T, axis=-1)
+    r_e = _turned(C_ei, r_i)
+    v_e = _turned(C_ei, v_i)
     C_pe = np.empty((n + 1, 3, 3))
     _turned_dcm(q, C_ei.cos, C_ei.sin, C_pe)
     C_pe[0] = state.C_pe
