@@ -20,18 +20,23 @@ Run: ``python benchmarks/montecarlo.py [--runs 16] [--duration 60] [--short 10]
    (``mc_overhead_per_run_fraction=``), and the same in CPU seconds: the caller's
    plus the pool's worker process's whole CPU time (``resource.getrusage`` of the
    children: start-up, pickling, the queues included) against the serial run's
-   (``mc_overhead_cpu_per_run_fraction=``). On a busy machine the wall figure
-   measures the share of a core the worker got; the CPU figure does not depend
-   on it.
+   (``mc_overhead_cpu_per_run_fraction=``), and the executor path's own CPU:
+   all of that but what the runs used inside their worker,
+   i.e. submitting, pickling, the queues, unpickling
+   (``mc_executor_cpu_per_run_fraction=``). On a busy machine the wall figure
+   measures the share of a core the worker got, and even the runs' own CPU
+   seconds grow with the contention (caches, shared cores); the last figure is
+   the one that depends least on it.
 
 The figures: wall seconds (``time.perf_counter``) in the caller, CPU seconds of
 the caller (``time.process_time``) and the CPU seconds the runs took in their
 workers, and IMU samples per wall second. The last lines are
 ``mc_speedup_2_workers=`` (serial wall / two-process wall),
-``mc_speedup_2_workers_dask=`` (when dask ran), ``mc_overhead_per_run_fraction=``
-and ``mc_overhead_cpu_per_run_fraction=``. The load average is printed: on a machine
-shared with other work the speed-up measures the share of the cores it got,
-not the workflow.
+``mc_speedup_2_threads=``, ``mc_speedup_2_workers_dask=`` (when dask ran),
+``mc_overhead_per_run_fraction=``, ``mc_overhead_cpu_per_run_fraction=`` and
+``mc_executor_cpu_per_run_fraction=``. The load average is printed: on a
+machine shared with other work the speed-up measures the share of the cores it
+got, not the workflow.
 """
 
 from __future__ import annotations
@@ -139,6 +144,8 @@ def main(runs: int = 16, duration_s: float = 60.0, short_s: float = 10.0,
     overhead = (s_pool["wall"] - s_serial["wall"]) / n_short
     cpu_per_run = s_serial["cpu"] / n_short
     cpu_overhead = (s_pool["cpu"] + worker_cpu - s_serial["cpu"]) / n_short
+    # what the runs themselves did not use: the executor path's own CPU
+    own_cpu = (s_pool["cpu"] + worker_cpu - s_pool["worker_cpu"]) / n_short
     report(f"serial, {short_s:g} s runs", s_serial, n_short, int(short_s * RATE_HZ))
     report(f"1-process pool, {short_s:g} s", s_pool, n_short, int(short_s * RATE_HZ))
     print(f"executor path: {1e3 * overhead:+.1f} ms per run against {1e3 * per_run:.1f} ms "
@@ -147,7 +154,9 @@ def main(runs: int = 16, duration_s: float = 60.0, short_s: float = 10.0,
           f"{worker_cpu:.2f} s against {s_serial['cpu']:.2f} s serially: "
           f"{1e3 * cpu_overhead:+.1f} ms per run against {1e3 * cpu_per_run:.1f} ms")
     out["overhead"] = overhead / per_run
+    print(f"executor path's own CPU (all but the runs' own): {1e3 * own_cpu:.1f} ms per run")
     out["overhead_cpu"] = cpu_overhead / cpu_per_run
+    out["executor_cpu"] = own_cpu / cpu_per_run
     print("load average at end " + " ".join(f"{v:.2f}" for v in os.getloadavg()))
     print(f"mc_speedup_2_workers={out['speedup']:.2f}")
     print(f"mc_speedup_2_threads={out['speedup_threads']:.2f}")
@@ -155,6 +164,7 @@ def main(runs: int = 16, duration_s: float = 60.0, short_s: float = 10.0,
         print(f"mc_speedup_2_workers_dask={out['speedup_dask']:.2f}")
     print(f"mc_overhead_per_run_fraction={out['overhead']:.3f}")
     print(f"mc_overhead_cpu_per_run_fraction={out['overhead_cpu']:.3f}")
+    print(f"mc_executor_cpu_per_run_fraction={out['executor_cpu']:.3f}")
     return out
 
 
