@@ -94,6 +94,20 @@ def plot_error_spread(
     dict
         ``"ax"``, ``"runs"`` (list of Line2D), ``"sigma"`` and ``"spread"``
         (pairs of Line2D, +-k each).
+
+    Examples
+    --------
+    >>> from matplotlib.figure import Figure
+    >>> from insgnss.ekf import FilterConfig
+    >>> from insgnss.imu import TACTICAL
+    >>> from insgnss.sim.scenarios import car_drive
+    >>> from insgnss.workflows import montecarlo
+    >>> def make_case(rng):
+    ...     return car_drive(5.0, TACTICAL, imu_rate_hz=50.0, rng=rng), FilterConfig(TACTICAL)
+    >>> res = montecarlo.run(make_case, 3, seed=1, progress=False)
+    >>> art = plot_error_spread(res, "dx_e", 2, ax=Figure().add_subplot())
+    >>> len(art["runs"]), len(art["sigma"][0].get_ydata())
+    (3, 5)
     """
     if component not in (0, 1, 2):
         raise ValueError(f"Expected `component` 0, 1 or 2, got {component!r}")
@@ -148,6 +162,20 @@ def plot_anees_time(
     dict
         ``"ax"``, ``"anees"`` (Line2D), ``"interval"`` (pair of Line2D),
         ``"expected"`` (Line2D at ``d``).
+
+    Examples
+    --------
+    >>> from matplotlib.figure import Figure
+    >>> from insgnss.ekf import FilterConfig
+    >>> from insgnss.imu import TACTICAL
+    >>> from insgnss.sim.scenarios import car_drive
+    >>> from insgnss.workflows import montecarlo
+    >>> def make_case(rng):
+    ...     return car_drive(5.0, TACTICAL, imu_rate_hz=50.0, rng=rng), FilterConfig(TACTICAL)
+    >>> res = montecarlo.run(make_case, 3, seed=1, progress=False)
+    >>> art = plot_anees_time(res, "dv_e")
+    >>> float(art["expected"].get_ydata()[0])
+    3.0
     """
     t = result.t
     nees = result.stacked(f"nees:{block}", solution)
@@ -183,6 +211,20 @@ def plot_anees(consistency: _Check, *, ax: Axes | None = None) -> dict[str, Any]
     dict
         ``"ax"``, ``"points"`` (one Line2D per block), ``"intervals"``
         (LineCollection of the intervals), ``"expected"`` (Line2D at 1).
+
+    Examples
+    --------
+    >>> from matplotlib.figure import Figure
+    >>> from insgnss.ekf import FilterConfig
+    >>> from insgnss.imu import TACTICAL
+    >>> from insgnss.sim.scenarios import car_drive
+    >>> from insgnss.workflows import montecarlo
+    >>> def make_case(rng):
+    ...     return car_drive(5.0, TACTICAL, imu_rate_hz=50.0, rng=rng), FilterConfig(TACTICAL)
+    >>> res = montecarlo.run(make_case, 3, seed=1, progress=False)
+    >>> art = plot_anees(res.consistency(check_every_s=1.0))
+    >>> len(art["points"])  # dx_e, dv_e, psi_e, da_p, dw_p and all
+    6
     """
     blocks = list(consistency.anees)
     dims = {b: sum(1 for lab in consistency.labels if lab.startswith(b + "["))

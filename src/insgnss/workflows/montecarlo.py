@@ -409,6 +409,17 @@ def one_run(
     Returns
     -------
     RunRecord, or (RunRecord, FilterResult) with ``keep_result``
+
+    Examples
+    --------
+    >>> from insgnss.ekf import FilterConfig
+    >>> from insgnss.imu import TACTICAL
+    >>> from insgnss.sim.scenarios import car_drive
+    >>> def make_case(rng):
+    ...     return car_drive(5.0, TACTICAL, imu_rate_hz=50.0, rng=rng), FilterConfig(TACTICAL)
+    >>> rec = one_run(make_case, np.random.SeedSequence(7).spawn(2)[1], index=1)
+    >>> rec.index, rec.filter.err.shape, sorted(rec.filter.nees)
+    (1, (5, 15), ['all', 'da_p', 'dv_e', 'dw_p', 'dx_e', 'psi_e'])
     """
     ss = _as_seed_sequence(seed)
     rng = np.random.default_rng(ss)
