@@ -10,10 +10,10 @@ accumulation ``T`` at a time, vectorised over the satellites:
   loss of lock is dropped (no reacquisition is simulated);
 - ``"tight"``: the same discriminators and per-channel loops, whose
   pseudoranges and range rates (NCO plus discriminator) feed the tightly
-  coupled filter of :mod:`insgnss.gnss.tight` (INS error states plus the
-  receiver clock); the filter's predicted range rate aids the carrier loops
-  (INS-aided tracking, Groves 2013 sec. 14.3), which can then be narrower;
-  the code loops stay per channel;
+  coupled filter (the model of :mod:`insgnss.gnss.tight`: 15 INS error states
+  plus the receiver clock, run by :class:`InsTrackingFilter`); the filter's
+  predicted range rate aids the carrier loops (INS-aided tracking, Groves 2013
+  sec. 14.3), which can then be narrower; the code loops stay per channel;
 - ``"deep"``: no per-channel loop filters: the same filter takes each
   satellite's code and frequency discriminators as measurements of the range
   and range-rate errors (variances from the estimated C/N0,
@@ -35,6 +35,7 @@ as the tracking error stays in the linear range. The antenna is at the IMU
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import ClassVar, Literal
@@ -866,9 +867,14 @@ def run_tracking(
     Returns
     -------
     TrackingRun
-    """
-    import time
 
+    Examples
+    --------
+    >>> sc = make_scenario("constant", duration_s=1.0, cn0_dbhz=40.0, rng=1)
+    >>> run = run_tracking(sc, "deep", rng=2)
+    >>> bool(run.code_lock.all()), run.code_error_m.shape
+    (True, (50, 10))
+    """
     if method not in METHODS:
         raise ValueError(f"Expected `method` one of {list(METHODS)}, got {method!r}")
     if not isinstance(scenario, TrackingScenario):
@@ -932,7 +938,7 @@ def run_tracking(
     nb_q = np.zeros(m)
     a_nb = min(1.0, T / 0.2)
     fll_on = np.ones(m, dtype=bool)
-    s_code = CA_CHIP_M * math.sqrt(1.0)
+    s_code = CA_CHIP_M
     out = {k: np.full((n, m), np.nan) for k in ("cn0e", "code", "freq", "phase", "disc")}
     det = np.zeros((n, m), dtype=bool)
     alv = np.zeros((n, m), dtype=bool)
