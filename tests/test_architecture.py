@@ -46,6 +46,9 @@ ALLOWED: dict[str, frozenset[str]] = {
 EXTRA: dict[str, frozenset[str]] = {
     # Workflows that are simulation studies: the job itself is to simulate data.
     "insgnss.workflows.survey_study": frozenset({"sim"}),
+    # deep coupling is studied on simulated correlators: the tracking loops are closed
+    # around the correlator simulator
+    "insgnss.workflows.deep": frozenset({"sim"}),
 }
 
 
