@@ -17,6 +17,7 @@ from insgnss.gnss.satellites import (
     signal_geometry,
 )
 from insgnss.gnss.tight import TCXO, TIGHT17, Pseudorange, RangeRate, tight_filter
+from insgnss.gnss.tracking import CA_CHIP_M
 from insgnss.imu import TACTICAL
 from insgnss.measurements import inject_error
 from insgnss.sim.gnss import nominal_constellation
@@ -186,3 +187,21 @@ def test_threshold_ordering_scalar_tight_deep_on_fixed_seeds() -> None:
     s, t, d = (float(np.mean(thr[m])) for m in ("scalar", "tight", "deep"))
     assert s > t > d
     assert s - d > 2.0  # deep at least 2 dB below scalar (measured 3.0 +- 0.2 dB)
+
+
+@pytest.mark.slow
+def test_scalar_loss_of_lock_is_declared_by_the_detectors() -> None:
+    # ramp 35 -> 5 dB-Hz at 2 dB/s: every scalar channel fails (frequency error beyond
+    # the discriminator's +-25 Hz or code error beyond 0.5 chip) and its detector (C/N0
+    # estimate over 1 s below 15 dB-Hz) declares it within 2.5 time constants of the
+    # failure; above 22 dB-Hz (a 1 s estimate scatters by ~0.5 dB there) none is declared
+    sc = make_scenario("ramp", cn0_start_dbhz=35.0, ramp_start_s=3.0, ramp_db_per_s=2.0,
+                       cn0_end_dbhz=5.0, rng=3)
+    run = run_tracking(sc, "scalar", rng=4)
+    fail = (np.abs(run.freq_error_hz) > 25.0) | (np.abs(run.code_error_m) > 0.5 * CA_CHIP_M)
+    lost = ~run.detector_lock
+    assert lost[-1].all() and fail.any(axis=0).all()
+    t_fail = run.t[np.argmax(fail, axis=0)]
+    t_lost = run.t[np.argmax(lost, axis=0)]
+    assert np.all(np.abs(t_lost - t_fail) < 2.5)
+    assert not lost[run.cn0_dbhz.mean(axis=1) > 22.0].any()
