@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from insgnss import ekf
 from insgnss.errors import NAV15
 from insgnss.gnss.satellites import (
     C_LIGHT,
@@ -23,7 +24,9 @@ from insgnss.measurements import inject_error
 from insgnss.sim.gnss import nominal_constellation
 from insgnss.strapdown import NavState
 from insgnss.workflows.deep import (
+    TRACKING_TCXO,
     DiscriminatorMeasurements,
+    InsTrackingFilter,
     KinematicFilter,
     lock_loss_cn0,
     make_scenario,
@@ -205,3 +208,53 @@ def test_scalar_loss_of_lock_is_declared_by_the_detectors() -> None:
     t_lost = run.t[np.argmax(lost, axis=0)]
     assert np.all(np.abs(t_lost - t_fail) < 2.5)
     assert not lost[run.cn0_dbhz.mean(axis=1) > 22.0].any()
+
+
+@pytest.mark.slow
+def test_ins_tracking_filter_is_the_library_tight_filter() -> None:
+    # the same IMU data, initial state and discriminator measurements (every 20 ms, 2 s)
+    # through insgnss.ekf.ErrorStateEKF (tight_filter, feedback at every update) and
+    # through InsTrackingFilter (strapdown and Phi per 1 s chunk, x carried in between):
+    # the estimates agree to a small fraction of their sigmas
+    sc = make_scenario("constant", duration_s=2.0, cn0_dbhz=40.0, rng=5)
+    tr = sc.truth
+    rng = np.random.default_rng(6)
+    init = ekf.InitialSigmas(position_m=3.0, velocity_mps=0.1, tilt_rad=np.radians(0.1),
+                             yaw_rad=np.radians(0.5))
+    b0, d0 = tr.clock_bias_m[0] + 2.0, tr.clock_drift_mps[0] - 0.05
+    nav0 = inject_error(sc.truth0, np.r_[1.0, -2.0, 1.5, 0.05, 0.02, -0.03, np.zeros(9)], NAV15)
+    lib = tight_filter(nav0, TACTICAL, [], clock=TRACKING_TCXO, layout=NAV15, initial=init,
+                       clock_init=(b0, d0, 3.0, 0.1))
+    ins = InsTrackingFilter(nav0, lib.P, (b0, d0), TACTICAL, TRACKING_TCXO, sc.imu_t,
+                            sc.dtheta_p, sc.dv_p, sc.T_s / 2)
+    mid = [0.5 * (a[1:] + a[:-1]) for a in (tr.r_sat_e, tr.v_sat_e, tr.sat_clock_m,
+                                            tr.sat_drift_mps, tr.pseudorange_m,
+                                            tr.range_rate_mps)]
+    m = len(tr.prn)
+    for k in range(sc.n_epochs):
+        sats = tuple(a[k] for a in mid[:4])
+        y_rho = mid[4][k] + rng.normal(0.0, 3.0, m)
+        y_rate = mid[5][k] + rng.normal(0.0, 0.1, m)
+        j = 2 * k
+        lib.predict_unchecked(sc.imu_t[j:j + 1], sc.dtheta_p[j:j + 1], sc.dv_p[j:j + 1])
+        lib.update(DiscriminatorMeasurements(float(sc.imu_t[j]), rho_m=y_rho,
+                                             sigma_rho_m=np.full(m, 3.0), rate_mps=y_rate,
+                                             sigma_rate_mps=np.full(m, 0.1),
+                                             r_sat_e=sats[0], v_sat_e=sats[1],
+                                             sat_clock_m=sats[2], sat_drift_mps=sats[3]))
+        lib.predict_unchecked(sc.imu_t[j + 1:j + 2], sc.dtheta_p[j + 1:j + 2],
+                              sc.dv_p[j + 1:j + 2])
+        ins.step()
+        rho_p, rate_p, dr, rr, rv = ins.signals(sats, True)
+        Hr, Hv = ins.h_rows(dr, rr, rv)
+        ins.update(np.r_[y_rho - rho_p, y_rate - rate_p], np.vstack([Hr, Hv]),
+                   np.r_[np.full(m, 9.0), np.full(m, 0.01)])
+        ins.step()
+    r, v, b, d = ins.estimate()
+    P_lib = lib.P
+    s_r = np.sqrt(np.diag(P_lib)[0:3])
+    s_v = np.sqrt(np.diag(P_lib)[3:6])
+    assert np.all(np.abs(r - lib.nav.r_e) < 0.05 * s_r)
+    assert np.all(np.abs(v - lib.nav.v_e) < 0.05 * s_v)
+    assert abs(b - lib.aux_nominal["clk"][0]) < 0.05 * np.sqrt(P_lib[15, 15])
+    np.testing.assert_allclose(np.diag(ins.P)[:6], np.diag(P_lib)[:6], rtol=0.05)

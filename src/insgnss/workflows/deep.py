@@ -73,7 +73,7 @@ from ..sim.correlators import (
 from ..sim.gnss import antenna_kinematics, nominal_constellation
 from ..sim.scenarios import car_drive
 from ..sim.trajectory import Trajectory, accelerate, cruise, rest, turn
-from ..strapdown import NavState, integrate_unchecked, resolve_gravitation
+from ..strapdown import NavSeries, NavState, integrate_unchecked, resolve_gravitation
 
 __all__ = [
     "Method",
@@ -574,7 +574,11 @@ class InsTrackingFilter:
     def _new_chunk(self) -> None:
         n_steps = min(self.steps_per_chunk, (len(self.imu_t) - self.j) // self.per_step)
         self.n_steps = n_steps
-        if n_steps == 0:
+        self.i = 0
+        if n_steps == 0:  # the IMU data are used up: the fed-back state is the estimate
+            nav = self.nav
+            self.series = NavSeries(np.array([nav.t]), nav.r_e[None], nav.v_e[None],
+                                    nav.C_pe[None])
             return
         j0, j1 = self.j, self.j + n_steps * self.per_step
         t = self.imu_t[j0:j1]
