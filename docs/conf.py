@@ -203,6 +203,22 @@ def _verbatim_pending(app, what, name, obj, options, lines):  # noqa: ANN001
                     "", "::", "", *body, ""]
 
 
+# --- the root page's list of pages ---------------------------------------------------
+#: top-level pages that the root lists in its own sections
+_LISTED = {"index", "install", "own_data", "troubleshooting", "conventions",
+           "seed_equations", "changelog"}
+
+
+def _list_pages(app, docname, source):  # noqa: ANN001
+    """Fill ``%PAGES%`` in the root page with every other top-level page, so that a
+    page added to ``docs/`` appears without editing the index."""
+    if docname != "index":
+        return
+    pages = sorted(p.stem for p in _HERE.glob("*.md") if p.stem not in _LISTED)
+    source[0] = source[0].replace("%PAGES%", "\n".join(pages))
+
+
 def setup(app):  # noqa: ANN001
     # after numpydoc (priority 500): its output is what is shown verbatim
     app.connect("autodoc-process-docstring", _verbatim_pending, priority=900)
+    app.connect("source-read", _list_pages)
