@@ -333,6 +333,8 @@ def test_same_numbers_serial_threads_processes_and_dask(serial):
                                   dashboard_address=None) as cluster, \
             distributed.Client(cluster) as client:
         assert len(client.scheduler_info()["workers"]) == 2
+        with pytest.raises(TypeError, match=r"pass its .get_executor\(\)"):
+            montecarlo.run(short_case, 2, seed=0, executor=client)
         dask = montecarlo.run(short_case, 4, seed=2026, executor=client.get_executor(),
                               progress=False, smoother=True)
         # and a failing run inside a dask worker comes back with its traceback

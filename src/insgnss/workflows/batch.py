@@ -114,6 +114,12 @@ def check_executor(executor: object, name: str = "executor") -> Executor | None:
     """``executor`` if it is None or has the Executor interface (``submit``), else TypeError."""
     if executor is None:
         return None
+    if callable(getattr(executor, "get_executor", None)) and not isinstance(executor, Executor):
+        raise TypeError(
+            f"Expected `{name}` to be a concurrent.futures.Executor, got a "
+            f"{type(executor).__name__}: pass its .get_executor() (a dask Client's futures are "
+            f"not concurrent.futures futures)"
+        )
     if not callable(getattr(executor, "submit", None)):
         raise TypeError(
             f"Expected `{name}` to be None or a concurrent.futures.Executor (ThreadPoolExecutor, "
