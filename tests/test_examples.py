@@ -228,3 +228,18 @@ def test_station_spp(capsys):
     last = capsys.readouterr().out.strip().splitlines()[-1]
     assert last.startswith("spp_horizontal_rms_m=")
     assert float(last.split("=")[1]) == pytest.approx(r["spp_horizontal_rms_m"], abs=5e-4)
+
+
+def test_monte_carlo_study():
+    """examples/monte_carlo.py, small mode: 6 runs of the 300 s drive on a local dask
+    cluster, none failing; ANEES of position, velocity, attitude inside their 99.9 %
+    intervals for 6 runs x 5 checks (measured 3.23, 3.42, 2.93 in [1.74, 4.69]); every
+    run inside 3 sigma throughout the outage (measured 6 of 6)."""
+    r = load("monte_carlo").main(n_runs=6, verbose=False)
+    res = r["result"]
+    assert len(res.runs) == 6 and not res.failures
+    c = res.consistency(60.0, level=0.999)
+    for b in ("dx_e", "dv_e", "psi_e"):
+        assert c.inside(b), (b, c.anees[b], c.interval[b])
+    assert r["envelope"].runs[2] >= 5 / 6
+    assert r["wall_per_run_s"] > 0.0

@@ -6,5 +6,6 @@
 - :mod:`~insgnss.analysis.plots` - matplotlib figures (imported lazily);
 - :mod:`~insgnss.analysis.allan` - Allan deviation of static IMU data and the
   noise figures read from it;
-- :mod:`~insgnss.analysis.latency` - GNSS fix latency against the IMU.
+- :mod:`~insgnss.analysis.latency` - GNSS fix latency against the IMU;
+- :mod:`~insgnss.analysis.mc_plots` - plots of Monte Carlo studies.
 """
