@@ -5,13 +5,17 @@ Prints the cost of one ``transition_over`` call over a 1 s interval cut into
 200 sub-steps (200 Hz IMU intervals), of a typical filter epoch of 10
 sub-steps, of one exact Van Loan discretisation, and of the batched version
 (many 1 s intervals in one call; and one hour of 10-sub-step filter epochs in
-one call). The last line is
-``discretise_intervals_per_s=<number>``: 1 s intervals of 200 sub-steps each
-per second of CPU time, batched.
+one call). Each figure is the best of several repetitions, timed in CPU
+seconds of the process (``time.process_time``) and in wall seconds
+(``time.perf_counter``); the printed times are CPU time. The last lines are
+``discretise_intervals_per_s=<number>`` (1 s intervals of 200 sub-steps each
+per wall second, batched) and ``discretise_intervals_per_cpu_s=<number>`` (per
+CPU second).
 """
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -20,14 +24,20 @@ from insgnss import errors, strapdown
 from insgnss.imu import TACTICAL
 from insgnss.strapdown import NavState
 
+WALL: dict[str, float] = {}
 
-def best_time(fn, repeat: int = 7, number: int = 1) -> float:
-    best = np.inf
+
+def best_time(fn, repeat: int = 7, number: int = 1, name: str = "") -> float:
+    """Best CPU seconds per call over ``repeat`` rounds of ``number`` calls (the best
+    wall seconds go to ``WALL[name]``)."""
+    best = best_wall = np.inf
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.process_time()
         for _ in range(number):
             fn()
-        best = min(best, (time.perf_counter() - t0) / number)
+        best = min(best, (time.process_time() - c0) / number)
+        best_wall = min(best_wall, (time.perf_counter() - w0) / number)
+    WALL[name] = best_wall
     return best
 
 
@@ -63,7 +73,8 @@ def main(epochs: int = 50, rate_hz: float = 200.0) -> dict[str, float]:
     idx = np.arange(epochs)[:, None] * m + np.arange(m + 1)[None, :]
     r_b, C_b = nav.r_e[idx], nav.C_pe[idx]
     f_b, dt_b = f_p.reshape(epochs, m, 3), dt.reshape(epochs, m)
-    batch = best_time(lambda: errors.transition_over(layout, r_b, C_b, f_b, dt_b, imu), repeat=3)
+    batch = best_time(lambda: errors.transition_over(layout, r_b, C_b, f_b, dt_b, imu), repeat=3,
+                      name="batch")
     rate = epochs / batch
 
     # batched filter epochs: 3600 epochs of 10 sub-steps of 0.1 s in one call (1 h);
@@ -82,7 +93,9 @@ def main(epochs: int = 50, rate_hz: float = 200.0) -> dict[str, float]:
     print(f"batched: {epochs} intervals x {m} sub-steps in {batch * 1e3:.1f} ms "
           f"({batch / epochs * 1e3:.2f} ms per interval)")
     print(f"batched: 3600 epochs x 10 sub-steps (1 h of filter epochs) in {hour:.2f} s")
-    print(f"discretise_intervals_per_s={rate:.1f}")
+    print("CPU times above; load average " + " ".join(f"{v:.2f}" for v in os.getloadavg()))
+    print(f"discretise_intervals_per_s={epochs / WALL['batch']:.1f}")
+    print(f"discretise_intervals_per_cpu_s={rate:.1f}")
     return {"one_interval_s": one, "epoch10_s": epoch10, "van_loan_s": van_loan,
             "batched_intervals_per_s": rate, "hour_of_epochs_batched_s": hour}
 

@@ -34,9 +34,11 @@ Two APIs, one implementation of the math:
 - :func:`step` (one interval; for filters and streaming),
 - :func:`integrate` (whole arrays). The attitude chain is an associative
   product (:func:`insgnss.attitude.quat_cumprod`); the velocity and position
-  recurrences are evaluated in blocks by a fixed-point (Picard) iteration on
-  the gravitation, converged to float precision, so that the batch equals
-  stepping up to rounding (tested).
+  recurrences are evaluated in blocks as a fixed point in the gravitation,
+  found on a coarse grid with one fine pass and one fine evaluation of the
+  field per block (and a coarse Newton step), to 1e-12 m/s^2 of the fine
+  evaluation (bounded per block; the fine iteration where the bound is not met),
+  so that the batch equals stepping up to rounding (tested).
 """
 
 from __future__ import annotations
