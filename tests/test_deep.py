@@ -258,3 +258,25 @@ def test_ins_tracking_filter_is_the_library_tight_filter() -> None:
     assert np.all(np.abs(v - lib.nav.v_e) < 0.05 * s_v)
     assert abs(b - lib.aux_nominal["clk"][0]) < 0.05 * np.sqrt(P_lib[15, 15])
     np.testing.assert_allclose(np.diag(ins.P)[:6], np.diag(P_lib)[:6], rtol=0.05)
+
+
+def test_bad_input_names_the_argument(geometry) -> None:
+    _, _, sats = geometry
+    r_sat, v_sat, clk, drift = sats
+    with pytest.raises(ValueError, match="sigma_rho_m"):
+        DiscriminatorMeasurements(0.0, rho_m=np.full(5, 2e7), sigma_rho_m=np.zeros(5),
+                                  rate_mps=np.zeros(5), sigma_rate_mps=np.ones(5),
+                                  r_sat_e=r_sat, v_sat_e=v_sat, sat_clock_m=clk,
+                                  sat_drift_mps=drift)
+    with pytest.raises(ValueError, match="r_sat_e"):
+        DiscriminatorMeasurements(0.0, rho_m=np.full(5, 2e7), sigma_rho_m=np.ones(5),
+                                  rate_mps=np.zeros(5), sigma_rate_mps=np.ones(5),
+                                  r_sat_e=r_sat[:3], v_sat_e=v_sat, sat_clock_m=clk,
+                                  sat_drift_mps=drift)
+    with pytest.raises(ValueError, match="duration_s"):
+        make_scenario("constant", duration_s=0.2)
+    sc = make_scenario("constant", duration_s=1.0, rng=0)
+    with pytest.raises(ValueError, match="method"):
+        run_tracking(sc, "ultra")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="criterion"):
+        lock_loss_cn0(run_tracking(sc, "scalar", rng=0), criterion="truth")  # type: ignore[arg-type]

@@ -276,9 +276,9 @@ def make_scenario(
         duration_s = {"ramp": ramp_start_s + (cn0_start_dbhz - cn0_end_dbhz) / ramp_db_per_s,
                       "manoeuvre": 40.0, "canyon": 80.0, "constant": 30.0}[kind]
     duration_s = round(float(duration_s) / T_s) * T_s  # whole accumulations
-    if duration_s < T_s:
-        raise ValueError(f"Expected `duration_s` of at least one accumulation ({num(T_s)} s), "
-                         f"got {num(duration_s)}")
+    if not duration_s >= 1.0:
+        raise ValueError(f"Expected `duration_s` of at least 1 s (the IMU simulation's GNSS "
+                         f"epochs are 1 Hz), got {num(duration_s)}")
     per_half = imu_rate_hz * T_s / 2.0
     if abs(per_half - round(per_half)) > 1e-9 or round(per_half) < 1:
         raise ValueError(f"Expected `imu_rate_hz` * `T_s` / 2 a whole number (IMU samples at the "
