@@ -183,11 +183,6 @@ intersphinx_timeout = 5
 #: literal block, so the build stays warning-free and every other docstring is still
 #: checked. The reason is the warning the docstring gave; remove an entry once fixed.
 _PENDING_DOCSTRING_FIXES: dict[str, str] = {
-    "insgnss.gnss.satellites.signal_geometry":
-        "|v_sat|, |d tau|, |t - toe| read as substitutions",
-    "insgnss.gnss.satellites.pseudorange_model": "|v_sat . los| read as a substitution",
-    "insgnss.gnss.tight.TCXO": "'h_-2' read as a link target ('Unknown target name: h')",
-    "insgnss.gnss.tight.OCXO": "'h_-2' read as a link target ('Unknown target name: h')",
     "insgnss.gnss.tracking": "a section underline under a two-line title; 'Unexpected "
                              "indentation'",
     "insgnss.strapdown.check_increments": "the (a)-(c) list: 'Enumerated list ends "

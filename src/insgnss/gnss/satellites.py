@@ -258,6 +258,17 @@ EphemerisLike = Ephemeris | Sequence[Ephemeris] | EphemerisTable
 
 
 def as_ephemeris_table(ephemerides: EphemerisLike) -> EphemerisTable:
+    """The broadcast ephemerides as an :class:`EphemerisTable` (a table is returned as is).
+
+    Parameters
+    ----------
+    ephemerides : EphemerisTable or sequence of Ephemeris
+        Broadcast records, e.g. from :func:`insgnss.gnss.rinex.read_rinex_nav`.
+
+    Returns
+    -------
+    EphemerisTable
+    """
     if isinstance(ephemerides, EphemerisTable):
         return ephemerides
     return EphemerisTable.from_records(ephemerides)
@@ -626,8 +637,8 @@ def signal_geometry(
     """Light-time and Sagnac-corrected geometry from a receiver to GPS satellites.
 
     The transmission time solves ``tau = |R3(OMEGA_E_DOT tau) r_sat(t_rx - tau)
-    - r_rx| / c`` by fixed-point iteration (contraction factor |v_sat|/c ~ 1e-5,
-    iterated to |d tau| < 1e-14 s). ``R3(OMEGA_E_DOT tau)`` rotates the
+    - r_rx| / c`` by fixed-point iteration (contraction factor ``|v_sat| / c`` ~ 1e-5,
+    iterated to ``|d tau|`` < 1e-14 s). ``R3(OMEGA_E_DOT tau)`` rotates the
     satellite position from the ECEF frame of the transmission time into that
     of the reception time, which is the Earth-rotation (Sagnac) correction; to
     first order it changes the range by ``OMEGA_E_DOT (x_s y_r - y_s x_r) / c``
@@ -652,7 +663,7 @@ def signal_geometry(
     apply_tgd : bool, default True
         Subtract T_GD from the clock correction (L1 C/A users).
     max_age_s : float, optional
-        Maximum |t - toe| accepted, see :func:`satellite_states`.
+        Maximum ``|t - toe|`` accepted, see :func:`satellite_states`.
 
     Returns
     -------
@@ -747,7 +758,7 @@ def pseudorange_model(
     is frozen in ``geometry``, so this is a pure function of the receiver
     position and clock, fit for finite-difference checks of H. Its gradient
     with respect to ``r_rx_e`` is ``-los_e``; it neglects the change of the
-    light time with ``r_rx_e`` (a relative effect of |v_sat . los|/c < 1.3e-5).
+    light time with ``r_rx_e`` (a relative effect of ``|v_sat . los| / c`` < 1.3e-5).
     Atmospheric delays are not modelled here.
 
     Parameters

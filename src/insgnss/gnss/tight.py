@@ -212,12 +212,12 @@ class ClockModel:
         return AuxModel(block=block, discretize=self.discretize, nominal0=nominal, sigma0=sigma)
 
 
-#: Low-quality TCXO, h0 = 2e-19 s, h_-2 = 2e-20 1/s (Brown & Hwang 2012, sec. 9.3):
+#: Low-quality TCXO, ``h0`` = 2e-19 s, ``h_-2`` = 2e-20 1/s (Brown & Hwang 2012, sec. 9.3):
 #: Sf = 0.0090 m^2/s, Sg = 0.0355 m^2/s^3.
 TCXO = ClockModel.from_allan(2e-19, 2e-20, name="TCXO")
 
 
-#: Oven-controlled crystal, h0 = 2e-25 s, h_-2 = 6e-25 1/s (same table):
+#: Oven-controlled crystal, ``h0`` = 2e-25 s, ``h_-2`` = 6e-25 1/s (same table):
 #: Sf = 9.0e-9 m^2/s, Sg = 1.06e-6 m^2/s^3.
 OCXO = ClockModel.from_allan(2e-25, 6e-25, name="OCXO")
 
