@@ -265,8 +265,9 @@ class _Rows:
         r = np.asarray(row)
         if self._buf is None:
             self._buf = np.empty((64,) + r.shape, dtype=r.dtype)
-        elif self.n == len(self._buf):
-            grown = np.empty((2 * self.n,) + self._buf.shape[1:], dtype=self._buf.dtype)
+        elif self.n == len(self._buf):  # grow by half: at most a third unused
+            grown = np.empty((self.n + self.n // 2,) + self._buf.shape[1:],
+                             dtype=self._buf.dtype)
             grown[: self.n] = self._buf
             self._buf = grown
         self._buf[self.n] = r
@@ -277,10 +278,13 @@ class _Rows:
         return self._buf[self.n - 1]
 
     def array(self, shape: tuple[int, ...] = (0,), dtype: Any = float) -> NDArray:
-        """The rows as one array (a copy); ``shape`` and ``dtype`` of an empty stack."""
+        """The rows as one array; ``shape`` and ``dtype`` of an empty stack. The stack
+        hands its buffer over (no copy) and starts afresh."""
         if self._buf is None:
             return np.zeros(shape, dtype=dtype)
-        return self._buf[: self.n].copy()
+        out = self._buf[: self.n]
+        self._buf, self.n = None, 0
+        return out
 
 
 class _Innovations:
@@ -351,6 +355,8 @@ class Recorder:
         self.nav_r: list[NDArray] = []
         self.nav_v: list[NDArray] = []
         self.nav_C: list[NDArray] = []
+        # the output at the records (output_interval_s > 0), row by row
+        self.out_t, self.out_r, self.out_v, self.out_C = _Rows(), _Rows(), _Rows(), _Rows()
         self.t_ep = _Rows()
         self.sig = _Rows()
         self.sig_prior = _Rows()
@@ -469,8 +475,10 @@ class Recorder:
         if self.interval > 0.0:
             k = (s.t - self.t0) / self.interval
             if abs(k - round(k)) * self.interval <= TIME_TOLERANCE_S:
-                self._append_nav(np.array([s.t]), s.r_e[None], s.v_e[None], s.C_pe[None],
-                                 force=True)
+                self.out_t.append(s.t)
+                self.out_r.append(s.r_e)
+                self.out_v.append(s.v_e)
+                self.out_C.append(s.C_pe)
         # replace the last output sample (same time) by the posterior solution
         elif self.nav_t and self.nav_t[-1][-1] == s.t:
             self.nav_r[-1][-1] = s.r_e
@@ -483,31 +491,39 @@ class Recorder:
 
     def finish(self, withheld: int, windows: list[tuple[float, float]],
                imu_gaps: Sequence[tuple[float, float]] = ()) -> FilterResult:
-        """The :class:`FilterResult` of everything recorded (since the last :meth:`take`)."""
+        """The :class:`FilterResult` of everything recorded (since the last :meth:`take`);
+        the record stores are handed over to it (call once, or use :meth:`take`)."""
         kf = self.kf
         dim = kf.layout.dim
+        if self.out_t.n:  # the start, then the output at the records
+            self.nav_t.append(self.out_t.array())
+            self.nav_r.append(self.out_r.array((0, 3)))
+            self.nav_v.append(self.out_v.array((0, 3)))
+            self.nav_C.append(self.out_C.array((0, 3, 3)))
         if self.nav_t:
-            nav = NavSeries(np.concatenate(self.nav_t), np.concatenate(self.nav_r),
-                            np.concatenate(self.nav_v), np.concatenate(self.nav_C))
+            nav = NavSeries(*(p[0] if len(p) == 1 else np.concatenate(p)
+                              for p in (self.nav_t, self.nav_r, self.nav_v, self.nav_C)))
         else:
             nav = NavSeries(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3, 3)))
         sol = NavSeries(self.sol_t.array(), self.sol_r.array((0, 3)), self.sol_v.array((0, 3)),
                         self.sol_C.array((0, 3, 3)))
         innov = {kind: rows.record() for kind, rows in self.innov.items()}
+        t_ep = self.t_ep.array()
+        xs = self.xs.array((0, dim))
         smoother = None
         if self.store:
             smoother = SmootherRecords(
-                t=self.t_ep.array(),
+                t=t_ep.copy(),
                 P_prior=self.P_prior.array((0, dim, dim)),
                 P_post=self.P_post.array((0, dim, dim)),
                 Phi=self.Phi.array((0, dim, dim)),
                 x_prior=self.x_prior.array((0, dim)),
-                x_post=self.xs.array((0, dim)),
+                x_post=xs.copy(),
                 dx=self.dx.array((0, dim)),
             )
         return FilterResult(
             nav=nav,
-            t_epoch=self.t_ep.array(),
+            t_epoch=t_ep,
             sigma=self.sig.array((0, dim)),
             sigma_prior=self.sig_prior.array((0, dim)),
             sigma_ned=self.sig_ned.array((0, 9)),
@@ -516,7 +532,7 @@ class Recorder:
             aux={k: v.array() for k, v in self.aux.items()},
             accel_error=self.ba.array((0, 3)),
             gyro_error=self.bw.array((0, 3)),
-            x=self.xs.array((0, dim)),
+            x=xs,
             solution_epoch=sol,
             innovations=innov,
             withheld=withheld,
