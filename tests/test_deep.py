@@ -176,8 +176,8 @@ def test_deep_filter_is_consistent_at_high_cn0() -> None:
 def test_threshold_ordering_scalar_tight_deep_on_fixed_seeds() -> None:
     # C/N0 ramp at 1 dB/s from 40 dB-Hz; the receiver criterion (aligned and declared
     # locked). Measured (examples/deeply_coupled.py, 10 seeds at 0.5 dB/s): scalar
-    # 18.4 +- 0.2, tight 18.0 +- 0.3, deep 15.4 +- 0.1 dB-Hz (bootstrap errors of the
-    # median). Scalar vs tight (0.4 +- 0.4 dB) is not resolved by 10 runs: that part of
+    # 18.4 +- 0.2, tight 18.2 +- 0.3, deep 15.4 +- 0.1 dB-Hz (bootstrap errors of the
+    # median). Scalar vs tight (0.2 +- 0.4 dB) is not resolved by 10 runs: that part of
     # the ordering is a fixed-seed regression check (a 1.5 dB/s ramp reverses it);
     # deep vs scalar (3.0 +- 0.2 dB) is.
     thr = {m: [] for m in ("scalar", "tight", "deep")}
