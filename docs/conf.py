@@ -183,11 +183,8 @@ intersphinx_timeout = 5
 #: literal block, so the build stays warning-free and every other docstring is still
 #: checked. The reason is the warning the docstring gave; remove an entry once fixed.
 _PENDING_DOCSTRING_FIXES: dict[str, str] = {
-    "insgnss.gnss.tracking": "a section underline under a two-line title; 'Unexpected "
-                             "indentation'",
     "insgnss.strapdown.check_increments": "the (a)-(c) list: 'Enumerated list ends "
                                           "without a blank line'",
-    "insgnss.workflows.deep.TRACKING_TCXO": "'h_-2' read as a link target",
 }
 
 

@@ -243,3 +243,13 @@ def test_monte_carlo_study():
         assert c.inside(b), (b, c.anees[b], c.interval[b])
     assert r["envelope"].runs[2] >= 5 / 6
     assert r["wall_per_run_s"] > 0.0
+
+
+def test_deeply_coupled_short(tmp_path):
+    """examples/deeply_coupled.py in its short mode: deep keeps code lock to a lower
+    C/N0 than scalar tracking, and after the urban canyon and through the manoeuvre
+    it tracks all ten satellites (docs/deep_coupling.md has the full study)."""
+    r = load("deeply_coupled").main(short=True, plot=True, out_dir=tmp_path, verbose=False)
+    assert r["threshold"]["deep"][0] < r["threshold"]["scalar"][0]
+    assert r["canyon"]["deep"]["tracked_end"] == 10 and r["manoeuvre"]["deep"]["min_tracked"] == 10
+    assert len(r["files"]) == 3

@@ -6,9 +6,11 @@ component (as made by :func:`insgnss.sim.correlators.simulate_accumulations`
 or by a receiver that divides by its noise floor). ``docs/deep_coupling.md``
 derives the variances and checks them.
 
-Discriminators (``c`` the linear C/N0 [Hz], ``T`` the coherent time [s], ``d``
-the early-late spacing [chips])
--------------------------------------------------------------------------
+Discriminators
+--------------
+``c`` is the linear C/N0 [Hz], ``T`` the coherent time [s], ``d`` the early-late
+spacing [chips].
+
 - Code, early-minus-late power normalised by the estimated signal power,
   ``(|L|^2 - |E|^2) / (4 (1 - d/2) A^2)`` with ``A^2 = 2 c T``: the code error
   [chips], exactly linear for ``|dtau| <= d/2``; variance at ``dtau = 0``

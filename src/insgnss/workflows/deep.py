@@ -93,7 +93,7 @@ __all__ = [
 ]
 
 #: A TCXO for tracking studies: the random-walk frequency noise of
-#: :data:`insgnss.gnss.tight.TCXO` (h_-2 = 2e-20 1/s) with a white frequency noise
+#: :data:`insgnss.gnss.tight.TCXO` (``h_-2`` = 2e-20 1/s) with a white frequency noise
 #: 100 times lower (h0 = 2e-21 s, Allan deviation 2.2e-10 at 20 ms, typical of
 #: real TCXOs at short averaging times). The ``TCXO`` of the tight module
 #: (h0 = 2e-19 s, Brown & Hwang's low-quality oscillator) makes the mean frequency
