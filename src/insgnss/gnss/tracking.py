@@ -6,9 +6,7 @@ component (as made by :func:`insgnss.sim.correlators.simulate_accumulations`
 or by a receiver that divides by its noise floor). ``docs/deep_coupling.md``
 derives the variances and checks them.
 
-Discriminators
---------------
-``c`` is the linear C/N0 [Hz], ``T`` the coherent time [s], ``d`` the early-late
+**Discriminators.** ``c`` is the linear C/N0 [Hz], ``T`` the coherent time [s], ``d`` the early-late
 spacing [chips].
 
 - Code, early-minus-late power normalised by the estimated signal power,
