@@ -636,6 +636,7 @@ def test_gap_policy_arguments_are_checked():
 def test_every_measurement_kind_has_a_default_gate():
     """A new measurement class without a gate would be applied ungated by default."""
     import insgnss.gnss.tight  # noqa: F401  (its kinds)
+    import insgnss.workflows.deep  # noqa: F401
     import insgnss.workflows.realdata  # noqa: F401
 
     classes, todo = set(), [Measurement]

@@ -77,6 +77,7 @@ DEFAULT_GATES: Mapping[str, float] = MappingProxyType(
         "gnss_vel_h": 0.9999,
         "pseudorange": 0.9999,
         "range_rate": 0.9999,
+        "discriminators": 0.9999,  # workflows.deep: one epoch's code and rate rows
     }
 )
 
