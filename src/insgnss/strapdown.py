@@ -615,6 +615,26 @@ def _corrected(
     return phi, dvc
 
 
+def coning_sculling(
+    dtheta: NDArray, dv: NDArray, dtheta_prev: NDArray, dv_prev: NDArray
+) -> tuple[NDArray, NDArray]:
+    """The two-sample coning and sculling corrections of one or more intervals.
+
+    ``phi = dtheta + dtheta_prev x dtheta / 12`` and
+    ``dv' = dv + dtheta x dv / 2 + dtheta x (dtheta x dv) / 6
+    + (dtheta_prev x dv + dv_prev x dtheta) / 12`` (module docstring); arrays
+    component-first, (3, ...). The one home of these formulas, shared with the
+    local-level mechanisation :mod:`insgnss.strapdown_n`. Not validated.
+
+    Examples
+    --------
+    >>> phi, dvc = coning_sculling(np.zeros(3), np.ones(3), np.zeros(3), np.zeros(3))
+    >>> phi, dvc
+    (array([0., 0., 0.]), array([1., 1., 1.]))
+    """
+    return _corrected(dtheta, dv, dtheta_prev, dv_prev)
+
+
 def _gravity_i(gravitation: GravityFn | None, r_i: NDArray, C_ei: FrameRotationZ) -> NDArray:
     """Gravitation at i-frame positions ``r_i`` (3, m), with e = ``C_ei`` i; (3, m).
 
