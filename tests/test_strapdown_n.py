@@ -12,7 +12,15 @@ import pytest
 
 from insgnss import earth, strapdown, strapdown_n
 from insgnss.attitude import dcm_to_rotvec
-from insgnss.sim.trajectory import Segment, Trajectory, accelerate, climb, cruise, imu_increments, turn
+from insgnss.sim.trajectory import (
+    Segment,
+    Trajectory,
+    accelerate,
+    climb,
+    cruise,
+    imu_increments,
+    turn,
+)
 from insgnss.strapdown import NavState
 from insgnss.strapdown_n import NavStateN
 
