@@ -49,7 +49,7 @@ from scipy.linalg.lapack import dpotrs as _potrs
 from scipy.linalg.lapack import dtrtrs as _trtrs
 from scipy.signal import lfilter
 
-from . import earth, runner
+from . import earth, errors_n, runner, strapdown_n
 from ._validate import angle, as_array, increasing_times, num, positive, scalar
 from .attitude import euler_to_dcm
 from .errors import (
@@ -373,19 +373,28 @@ class FilterConfig:
     gate_max_inflation: float = 100.0
     gate_recover_after: int = 2
     gate_persistence: float = 0.25
+    frame: str = "e"
     state_layout: StateLayout = field(init=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.imu, ImuSpec):
             raise TypeError(f"Expected `imu` to be an ImuSpec, got {type(self.imu).__name__}")
+        if self.frame not in ("e", "n"):
+            raise ValueError(f"Expected `frame` to be 'e' (ECEF, psi-angle) or 'n' (local "
+                             f"NED, phi-angle), got {self.frame!r}")
         lay = self.layout
         if lay is None:
             turn_on = self.imu.gyro_bias_turn_on > 0 or self.imu.accel_bias_turn_on > 0
             lay = with_turn_on(NAV15) if turn_on else NAV15
         elif not isinstance(lay, StateLayout):
             raise TypeError(f"Expected `layout` to be a StateLayout, got {lay!r}")
+        # frame "n": the n-frame blocks in the same positions (an e layout is translated)
+        lay = errors_n.n_equivalent(lay) if self.frame == "n" else lay
+        if self.frame == "e" and errors_n.is_n_layout(lay):
+            raise ValueError(f"Expected an e-frame layout for frame='e', got {lay.names} "
+                             "(pass frame='n' for the n-frame blocks)")
         object.__setattr__(self, "state_layout", lay)
-        if "dg_e" in lay.names and self.gravity is None:
+        if ("dg_e" in lay.names or "dg_n" in lay.names) and self.gravity is None:
             raise ValueError("Expected `gravity` (a GravitySpec) for a layout with 'dg_e'")
         positive(self.cov_step_s, "cov_step_s", allow_zero=True)
         positive(self.f_smoothing_s, "f_smoothing_s", allow_zero=True)
@@ -417,7 +426,7 @@ class FilterConfig:
                 raise ValueError(f"Expected one AuxModel per block in `aux`, got "
                                  f"{modelled.count(name)} for {name!r}")
         for name in lay.names:
-            if name not in KNOWN_BLOCKS and name not in modelled:
+            if name not in KNOWN_BLOCKS and name not in errors_n.N_BLOCKS and name not in modelled:
                 raise ValueError(
                     f"Expected an AuxModel in `aux` for block {name!r} of the layout: it is "
                     "not an INS error block, so the filter has no dynamics or nominal value "
@@ -459,11 +468,12 @@ def initial_covariance(nav: NavState, config: FilterConfig) -> NDArray[np.float6
     s = config.initial
     lay = config.state_layout
     P = np.zeros((lay.dim, lay.dim))
-    P[lay["dx_e"], lay["dx_e"]] = s.position_m**2 * np.eye(3)
-    P[lay["dv_e"], lay["dv_e"]] = s.velocity_mps**2 * np.eye(3)
-    Cne = nav.C_ne
-    P[lay["psi_e"], lay["psi_e"]] = Cne @ np.diag([s.tilt_rad**2, s.tilt_rad**2,
-                                                   s.yaw_rad**2]) @ Cne.T
+    pos, vel, att = errors_n.nav_blocks(lay)
+    P[lay[pos], lay[pos]] = s.position_m**2 * np.eye(3)
+    P[lay[vel], lay[vel]] = s.velocity_mps**2 * np.eye(3)
+    Cne = np.eye(3) if config.frame == "n" else nav.C_ne  # phi_n is in NED already
+    P[lay[att], lay[att]] = Cne @ np.diag([s.tilt_rad**2, s.tilt_rad**2,
+                                           s.yaw_rad**2]) @ Cne.T
     imu = config.imu
     # with turn-on states the Gauss-Markov states carry the in-run part only; a user
     # sigma (InitialSigmas) replaces the total, or the turn-on part when split
@@ -481,9 +491,10 @@ def initial_covariance(nav: NavState, config: FilterConfig) -> NDArray[np.float6
             sig = turn_on if user is None else user
             P[lay[on], lay[on]] = max(sig, floor) ** 2 * np.eye(3)
     grav = config.gravity
-    if "dg_e" in lay.names and grav is not None:  # FilterConfig requires it with dg_e
+    dg = "dg_n" if config.frame == "n" else "dg_e"
+    if dg in lay.names and grav is not None:  # FilterConfig requires it with dg_e
         sg = grav.sigma if s.gravity_mps2 is None else s.gravity_mps2
-        P[lay["dg_e"], lay["dg_e"]] = sg**2 * np.eye(3)
+        P[lay[dg], lay[dg]] = sg**2 * np.eye(3)
     for a in config.aux:
         b = lay[a.block]
         sig_b = np.broadcast_to(np.asarray(a.sigma0, dtype=float), (b.stop - b.start,))
@@ -595,6 +606,8 @@ class _Pending:
     """IMU intervals integrated but not yet folded into P."""
 
     r_e: list[NDArray] = field(default_factory=list)  # boundary states (first shared)
+    #: frame "n": boundary states packed as (lat, h, v_n, C_pn) rows of 14
+    n_state: list[NDArray] = field(default_factory=list)
     C_pe: list[NDArray] = field(default_factory=list)
     dv: list[NDArray] = field(default_factory=list)
     dt: list[NDArray] = field(default_factory=list)
@@ -655,6 +668,12 @@ class ErrorStateEKF:
             raise TypeError(f"Expected `config` to be a FilterConfig, got {type(config).__name__}")
         self.config = config
         self.layout: StateLayout = config.state_layout
+        #: frame "n": the layout the measurements' H are built on, and the n-frame state
+        #: of the strapdown (valid while ``_nav_n_of is _nav``)
+        self._frame_n = config.frame == "n"
+        self._layout_e = errors_n.e_equivalent(self.layout) if self._frame_n else self.layout
+        self._nav_n: strapdown_n.NavStateN | None = None
+        self._nav_n_of: NavState | None = None
         n = self.layout.dim
         self._nav = nav0
         self.x = np.zeros(n)
@@ -690,13 +709,20 @@ class ErrorStateEKF:
         #: the states a fading update inflates: navigation and auxiliary (receiver) blocks
         self._fade_index = np.concatenate(
             [np.arange(self.layout[b].start, self.layout[b].stop)
-             for b in ("dx_e", "dv_e", "psi_e", *(a.block for a in config.aux))]
+             for b in (*errors_n.nav_blocks(self.layout), *(a.block for a in config.aux))]
         )
         self.aux_nominal: dict[str, NDArray[np.float64]] = {
             a.block: np.array(a.nominal0, dtype=float) for a in config.aux
         }
 
     # --- state ---------------------------------------------------------------------
+
+    def _state_n(self) -> strapdown_n.NavStateN:
+        """Frame "n": the strapdown's state in n (converted when ``_nav`` was replaced)."""
+        if self._nav_n is None or self._nav_n_of is not self._nav:
+            self._nav_n = strapdown_n.NavStateN.from_e(self._nav)
+            self._nav_n_of = self._nav
+        return self._nav_n
 
     @property
     def t(self) -> float:
@@ -811,21 +837,31 @@ class ErrorStateEKF:
         if self.config.closed_loop:
             dtheta_p = dtheta_p - self.gyro_correction * dt[:, None]
             dv_p = dv_p - self.accel_correction * dt[:, None]
-        out = integrate_unchecked(self._nav, t, dtheta_p, dv_p, self._prev_dth, self._prev_dv,
-                                  self._grav)
+        if self._frame_n:
+            out_n = strapdown_n.integrate_unchecked(self._state_n(), t, dtheta_p, dv_p,
+                                                    self._prev_dth, self._prev_dv, self._grav)
+            out = out_n.to_e()
+        else:
+            out = integrate_unchecked(self._nav, t, dtheta_p, dv_p, self._prev_dth,
+                                      self._prev_dv, self._grav)
         self._prev_dth = dtheta_p[-1]
         self._prev_dv = dv_p[-1]
         self._omega_ip_p = dtheta_p[-1] / dt[-1]
         self._f_p = dv_p[-1] / dt[-1]
         self._nav = out.final
+        if self._frame_n:
+            self._nav_n, self._nav_n_of = out_n.final, self._nav
         pend = self._pending
+        first = 0 if pend else 1
         if not pend:
             pend.t0 = float(out.t[0])
-            pend.r_e.append(out.r_e)
-            pend.C_pe.append(out.C_pe)
-        else:
-            pend.r_e.append(out.r_e[1:])
-            pend.C_pe.append(out.C_pe[1:])
+        pend.r_e.append(out.r_e[1 - first:])
+        pend.C_pe.append(out.C_pe[1 - first:])
+        if self._frame_n:
+            k0 = 1 - first
+            pend.n_state.append(np.column_stack([
+                out_n.lat[k0:], out_n.h[k0:], out_n.v_n[k0:],
+                out_n.C_pn[k0:].reshape(-1, 9)]))
         pend.dv.append(dv_p)
         pend.dt.append(dt)
         if self.config.closed_loop:
@@ -884,11 +920,20 @@ class ErrorStateEKF:
             still = np.linalg.norm(f_g - f_rest, axis=1) < self._rest[1]
             f_g = np.where(still[:, None], f_rest, f_g)
         r_b, C_b = r_e[edges], C_pe[edges]
-        Phi, Qd = transition_unchecked(
-            self.layout, (0.5 * (r_b[1:] + r_b[:-1]))[None], (0.5 * (C_b[1:] + C_b[:-1]))[None],
-            f_g[None], dt_g[None], cfg.imu, cfg.gravity, cfg.include_gamma,
-        )
-        Phi, Qd = Phi[0], Qd[0]
+        if self._frame_n:
+            n_b = np.concatenate(pend.n_state)[edges]
+            mid = 0.5 * (n_b[1:] + n_b[:-1])
+            Phi, Qd = errors_n.transition_n_unchecked(
+                self.layout, mid[:, 0], mid[:, 1], mid[:, 2:5], mid[:, 5:].reshape(-1, 3, 3),
+                f_g, dt_g, cfg.imu, cfg.gravity, cfg.include_gamma,
+            )
+        else:
+            Phi, Qd = transition_unchecked(
+                self.layout, (0.5 * (r_b[1:] + r_b[:-1]))[None],
+                (0.5 * (C_b[1:] + C_b[:-1]))[None], f_g[None], dt_g[None], cfg.imu,
+                cfg.gravity, cfg.include_gamma,
+            )
+            Phi, Qd = Phi[0], Qd[0]
         if cfg.aux:
             T = float(dt.sum())
             Phi = Phi.copy()
@@ -954,7 +999,7 @@ class ErrorStateEKF:
             raise ValueError(
                 f"Expected a layout with the sensor blocks da_p and dw_p, got {lay.names}"
             )
-        nav = np.r_[lay["dx_e"], lay["dv_e"], lay["psi_e"]]
+        nav = np.r_[tuple(lay[b] for b in errors_n.nav_blocks(lay))]
         Ba = Phi[np.ix_(nav, np.r_[lay["da_p"]])] * sf
         Bw = Phi[np.ix_(nav, np.r_[lay["dw_p"]])] * sw
         self._P[np.ix_(nav, nav)] += Ba @ Ba.T + Bw @ Bw.T
@@ -1041,11 +1086,12 @@ class ErrorStateEKF:
 
         A_n = axes(yaw) @ np.diag([1.0, 1.0, 0.0]) @ np.linalg.inv(axes(yaw_old))
         lay = self.layout
-        psi = lay["psi_e"]
+        psi = lay[errors_n.nav_blocks(lay)[2]]
+        C_att = np.eye(3) if self._frame_n else C_ne  # phi_n is in NED already
         A = np.eye(lay.dim)
-        A[psi, psi] = C_ne @ A_n @ C_ne.T
+        A[psi, psi] = C_att @ A_n @ C_att.T
         d = np.zeros(lay.dim)
-        d[psi] = C_ne[:, 2]
+        d[psi] = C_att[:, 2]
         P = A @ self._P @ A.T + sigma**2 * np.outer(d, d)
         self._P = 0.5 * (P + P.T)
         self.x = A @ self.x
@@ -1094,7 +1140,11 @@ class ErrorStateEKF:
             )
         self.flush()
         lay = self.layout
-        z, H, R = measurement.linearise(self._nav, self._omega_ip_p, lay, self.aux_nominal)
+        z, H, R = measurement.linearise(self._nav, self._omega_ip_p, self._layout_e,
+                                        self.aux_nominal)
+        if self._frame_n:  # one h(x) for both frames: H_n = H_e T (errors_n.e_from_n)
+            s = self._state_n()
+            H = errors_n.jacobian_n(H, lay, s.lat, s.lon, s.h, s.v_n)
         nu = z - H @ self.x
         new = joseph_update(self.x, self._P, nu, H, R)
         S, nis = new.S, new.nis
@@ -1142,7 +1192,12 @@ class ErrorStateEKF:
     def _feedback(self, dx: NDArray) -> None:
         """Closed loop: correct the strapdown and the sensor corrections, reset x."""
         lay = self.layout
-        self._nav = correct_state(self._nav, dx, lay)
+        if self._frame_n:  # corrected in n itself, then the e representation
+            self._nav_n = errors_n.correct_nav_n(self._state_n(), dx, lay)
+            self._nav = self._nav_n.to_e()
+            self._nav_n_of = self._nav
+        else:
+            self._nav = correct_state(self._nav, dx, lay)
         for sensor in ("accel", "gyro"):
             for block in lay.sensor_blocks(sensor):
                 sl = lay[block]
@@ -1152,10 +1207,11 @@ class ErrorStateEKF:
         for block in self.aux_nominal:
             self.aux_nominal[block] = self.aux_nominal[block] - dx[lay[block]]
         self.x = np.zeros(lay.dim)
-        if "dg_e" in lay.names:
-            # the gravity-model error is not fed back into the strapdown's model:
-            # keep its estimate in x (it is a property of the field, not the state)
-            self.x[lay["dg_e"]] = dx[lay["dg_e"]]
+        for dg in ("dg_e", "dg_n"):
+            if dg in lay.names:
+                # the gravity-model error is not fed back into the strapdown's model:
+                # keep its estimate in x (it is a property of the field, not the state)
+                self.x[lay[dg]] = dx[lay[dg]]
 
     # --- batch -----------------------------------------------------------------------
 

@@ -85,6 +85,7 @@ __all__ = [
     "discretize",
     "first_order_discrete",
     "propagate",
+    "series_transition",
     "transition_over",
     "transition_unchecked",
 ]
@@ -960,6 +961,24 @@ def _compose(Phi: NDArray, Qd: NDArray) -> Discrete:
         Phi, Qd = P, Q
     Phi, Qd = Phi[..., 0, :, :], Qd[..., 0, :, :]
     return Discrete(Phi, 0.5 * (Qd + np.swapaxes(Qd, -1, -2)))
+
+
+def series_transition(F: NDArray, Q: NDArray, dt: NDArray, order: int = 5) -> Discrete:
+    """The series discretisation of each sub-interval, composed: the kernel of the filters.
+
+    ``F`` (..., m, n, n), ``Q = G diag(Qc) G^T`` (..., m, n, n) and ``dt`` (..., m)
+    of ``m`` sub-intervals, discretised by the series of :func:`discretize`
+    (``method="series"``) and composed along ``m`` as by :func:`propagate`.
+    Without input checks, for callers that built valid ``F`` and ``Q`` themselves
+    (:func:`transition_unchecked`, and :mod:`insgnss.errors_n` for the n-frame model).
+
+    Examples
+    --------
+    >>> F = np.zeros((2, 1, 1)); Q = np.ones((2, 1, 1))
+    >>> series_transition(F, Q, np.array([0.5, 0.5])).Qd
+    array([[1.]])
+    """
+    return _compose(*_series(F, Q, dt, order))
 
 
 def propagate(

@@ -65,8 +65,8 @@ from .errors import (
     GravitySpec,
     NoiseInput,
     StateLayout,
-    discretize,
     propagate,
+    series_transition,
     with_turn_on,
 )
 from .imu import ImuSpec
@@ -87,6 +87,7 @@ __all__ = [
     "F_matrix_n",
     "noise_input_n",
     "transition_n",
+    "transition_n_unchecked",
     "transition_from_e",
     "e_from_n",
     "n_from_e",
@@ -95,10 +96,12 @@ __all__ = [
     "ned_sigmas",
     "inject_error_n",
     "correct_state_n",
+    "correct_nav_n",
 ]
 
 _I3 = np.eye(3)
 _W = earth.OMEGA_IE
+_G_THETA = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # [e_D x]
 
 #: The n-frame navigation and gravity blocks, with their sizes.
 N_BLOCKS: Mapping[str, int] = MappingProxyType({"dr_n": 3, "dv_n": 3, "phi_n": 3, "dg_n": 3})
@@ -281,8 +284,11 @@ def _F_n(layout: StateLayout, lat: NDArray, h: NDArray, v_n: NDArray, C_pn: NDAr
             Fvr = vx @ (2.0 * W_ie + W_en)
             if include_gamma:
                 Fvr = Fvr + _gravity_gradient_n(sL, cL, h)
-                # [g_n x] Theta with the normal gravity's down and north components
-                Fvr = Fvr + _skew(_gravity_vector_n(sL, cL, h)) @ Th
+                # [g_n x] Theta, g_n = [0, 0, g]: the normal gravity's north component
+                # (1e-6 g per km of height) and the free-air model's error (1e-6 g)
+                # enter below 1e-11 s^-2 here
+                g_d = earth.somigliana(lat) * (1.0 - 2.0 * h / earth.A)
+                Fvr = Fvr + g_d[..., None, None] * _G_THETA @ Th
             F[..., v, r] = Fvr
         F[..., v, v] = -_skew(2.0 * w_ie + w_en) + vx @ Th
         if p is not None:
@@ -310,16 +316,6 @@ def _F_n(layout: StateLayout, lat: NDArray, h: NDArray, v_n: NDArray, C_pn: NDAr
     if g is not None:
         F[..., g, g] = -beta_g * _I3
     return F
-
-
-def _gravity_vector_n(sL: NDArray, cL: NDArray, h: NDArray) -> NDArray:
-    """Normal gravity in n (..., 3) at longitude 0 (the field is symmetric about z)."""
-    M, N, _, _ = _radii(sL)
-    x = (N + h) * cL
-    z = (N * (1.0 - earth.E2) + h) * sL
-    gx, _, gz = earth.gravitation_xyz(x, np.zeros_like(x), z)
-    gx = gx + _W * _W * x
-    return np.stack([-sL * gx + cL * gz, np.zeros_like(gx), -cL * gx - sL * gz], axis=-1)
 
 
 def _betas(imu: ImuSpec | None, gravity: GravitySpec | None) -> tuple[float, float, float]:
@@ -516,14 +512,41 @@ def transition_n(
     """
     _check(layout, imu, gravity)
     la, hh, v, C, f = _state(lat, h, v_n, C_pn, f_p)
+    dt_a = as_array(dt, "dt", (len(la),))
+    if np.any(dt_a <= 0):
+        raise ValueError(f"Expected `dt` > 0 [s], got {dt_a[dt_a <= 0][0]!r}")
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 1:
+        raise ValueError(f"Expected `order` to be an int >= 1, got {order!r}")
+    return transition_n_unchecked(layout, la, hh, v, C, f, dt_a, imu, gravity,
+                                  bool(include_gamma), int(order))
+
+
+def transition_n_unchecked(
+    layout: StateLayout,
+    lat: NDArray,
+    h: NDArray,
+    v_n: NDArray,
+    C_pn: NDArray,
+    f_p: NDArray,
+    dt: NDArray,
+    imu: ImuSpec | None,
+    gravity: GravitySpec | None = None,
+    include_gamma: bool = True,
+    order: int = 5,
+) -> Discrete:
+    """The kernel of :func:`transition_n`, without its input checks (for the filter).
+
+    The arrays as for :func:`transition_n`, already valid (the midpoint attitudes
+    may be means of two rotations); an ``imu`` and ``gravity`` as the layout needs.
+    """
     betas = _betas(imu, gravity)
     m = len(dt)
     parts = []
     for k in range(0, m, _CHUNK):
         sl = slice(k, k + _CHUNK)
-        F = _F_n(layout, la[sl], hh[sl], v[sl], C[sl], f[sl], betas, include_gamma)
-        G, Qc = _noise_n(layout, C[sl], imu, gravity)
-        parts.append(propagate(*discretize(F, G, Qc, dt[sl], method="series", order=order)))
+        F = _F_n(layout, lat[sl], h[sl], v_n[sl], C_pn[sl], f_p[sl], betas, include_gamma)
+        G, Qc = _noise_n(layout, C_pn[sl], imu, gravity)
+        parts.append(series_transition(F, (G * Qc) @ np.swapaxes(G, -1, -2), dt[sl], order))
     if len(parts) == 1:
         return parts[0]
     return propagate(np.stack([p.Phi for p in parts]), np.stack([p.Qd for p in parts]))
@@ -541,6 +564,9 @@ def transition_from_e(
     include_gamma: bool = True,
 ) -> Discrete:
     """:func:`transition_n` at midpoint states given in the e-frame representation.
+
+    Without input checks (the filter's own arrays; the midpoint attitudes are
+    means of two rotations, not orthonormal).
 
     For the filter, whose strapdown states are kept as ``r_e, v_e, C_pe``
     (:class:`insgnss.strapdown.NavSeries`, the same physical states):
@@ -561,8 +587,8 @@ def transition_from_e(
     """
     g = earth.ecef_to_geodetic(r_e)
     C_en = np.swapaxes(_C_ne(np.sin(g.lat), np.cos(g.lat), np.sin(g.lon), np.cos(g.lon)), -1, -2)
-    return transition_n(layout, g.lat, g.h, np.einsum("mij,mj->mi", C_en, v_e), C_en @ C_pe,
-                        f_p, dt, imu, gravity, include_gamma)
+    return transition_n_unchecked(layout, g.lat, g.h, np.einsum("mij,mj->mi", C_en, v_e),
+                                  C_en @ C_pe, f_p, dt, imu, gravity, include_gamma)
 
 
 # --- the map between the e-frame (psi) and n-frame (phi) error states -------------------
@@ -775,3 +801,22 @@ def correct_state_n(nav: object, dx: NDArray, layout: StateLayout) -> object:
     if isinstance(nav, NavState):
         return NavState.unchecked(nav.t, r_e, v_e, C_pe)
     return NavSeries(nav.t, r_e, v_e, C_pe)
+
+
+def correct_nav_n(nav: NavStateN, dx: NDArray, layout: StateLayout) -> NavStateN:
+    """Remove an estimated n-frame error from a :class:`insgnss.strapdown_n.NavStateN`.
+
+    The n-frame filter's feedback, in the frame itself (the corrections of
+    :func:`correct_state_n`, inverse of :func:`inject_error_n`). Not validated.
+
+    Examples
+    --------
+    >>> s = NavStateN.from_geodetic(0.0, 0.8, 0.2, 100.0)
+    >>> dx = NAV15_N.pack(dr_n=[0.0, 0.0, 2.0], phi_n=[0.0, 0.0, 1e-3])
+    >>> back = correct_nav_n(inject_error_n(s, dx, NAV15_N), dx, NAV15_N)
+    >>> round(back.h, 9), bool(np.allclose(back.C_pn, s.C_pn))
+    (100.0, True)
+    """
+    lat, lon, h, v, C = _apply(np.asarray(nav.lat), np.asarray(nav.lon), np.asarray(nav.h),
+                               nav.v_n, nav.C_pn, dx, layout, -1.0)
+    return NavStateN.unchecked(nav.t, float(lat), float(lon), float(h), v, C)

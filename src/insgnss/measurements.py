@@ -55,6 +55,7 @@ from ._validate import (
 )
 from .attitude import cross, rodrigues, rotvec_to_dcm, skew
 from .errors import StateLayout
+from .errors_n import correct_state_n
 from .strapdown import NavSeries, NavState
 
 __all__ = [
@@ -170,6 +171,8 @@ def correct_state(
     >>> bool(np.allclose(back.r_e, nav.r_e) and np.allclose(back.C_pe, nav.C_pe))
     True
     """
+    if "phi_n" in layout:  # an n-frame error state (insgnss.errors_n)
+        return correct_state_n(nav, dx, layout)  # type: ignore[return-value]
     r_e = nav.r_e - dx[..., layout["dx_e"]]
     v_e = nav.v_e - dx[..., layout["dv_e"]]
     C_pe = rodrigues(dx[..., layout["psi_e"]]) @ nav.C_pe

@@ -28,6 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._validate import as_array, increasing_times, num, positive, time_windows
 from .errors import StateLayout
+from .errors_n import is_n_layout, nav_blocks
 from .gating import Gate, known_kinds
 from .measurements import TIME_TOLERANCE_S, Measurement, correct_state
 from .results import FilterResult, Health, InnovationRecord, SmootherRecords, UpdateResult
@@ -342,7 +343,8 @@ class Recorder:
         lay = kf.layout
         self._T_a = lay.sensor_sum("accel")
         self._T_w = lay.sensor_sum("gyro")
-        self._nav_ix = [np.arange(lay[b].start, lay[b].stop) for b in ("dx_e", "dv_e", "psi_e")]
+        self._nav_ix = [np.arange(lay[b].start, lay[b].stop) for b in nav_blocks(lay)]
+        self._ned_turn = not is_n_layout(lay)
         self.count = 0
         self.min_eig = np.inf
         self._dx_acc = np.zeros(lay.dim)
@@ -449,8 +451,9 @@ class Recorder:
         self.t_ep.append(kf.t)
         self.sig.append(np.sqrt(np.diag(P)))
         s = kf.solution
-        Cne = s.C_ne
-        # the NED sigmas of position, velocity and attitude: diag(C_ne^T P_b C_ne)
+        # the NED sigmas of position, velocity and attitude: diag(C_ne^T P_b C_ne) (the
+        # n-frame blocks are NED already: C_ne = I for them)
+        Cne = s.C_ne if self._ned_turn else np.eye(3)
         ned = np.empty(9)
         for i, ix in enumerate(self._nav_ix):
             ned[3 * i : 3 * i + 3] = np.einsum("ji,jk,ki->i", Cne, P[np.ix_(ix, ix)], Cne)

@@ -38,7 +38,8 @@ half-interval frame rotation ``(I - [zeta x] / 2)``, to second order in
 Two APIs, one implementation: :func:`step` runs the block kernel on one
 interval, :func:`integrate` on blocks of whole arrays. The recurrences are
 implicit in the midpoint quantities; the kernel solves them by a fixed-point
-iteration over the whole block (vectorised), converged to 1e-11 m/s and 1e-8 m,
+iteration over the whole block (vectorised), stopped when the contraction bound
+times the last change is below 1e-11 m/s and 1e-8 m,
 so that the batch equals stepping to rounding (tested).
 
 Polar limit: the longitude rate and the transport rate's down component grow as
@@ -49,6 +50,7 @@ beyond :data:`MAX_LATITUDE_RAD` (89.9 deg, 11 km from a pole) raise a
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -406,15 +408,23 @@ def _block(grav: GravityFn | None, L0: float, l0: float, h0: float, v0: NDArray,
     acceleration (3,) and the number of passes (-1 if not converged).
     """
     # first guess: the position moving on with the initial velocity (dead reckoning)
-    one = np.ones(1)
-    sL, cL, so, co, _, RN, RE_cos = _rates(grav, L0 * one, l0 * one, h0 * one, v0[:, None])
+    s0, c0 = math.sin(L0), math.cos(L0)
+    w2 = 1.0 - earth.E2 * s0 * s0
+    n_rad = earth.A / math.sqrt(w2)
     elapsed = np.cumsum(dt)
-    L = L0 + v0[0] / RN * elapsed
-    lam = l0 + v0[1] / RE_cos * elapsed
+    L = L0 + v0[0] / (n_rad * (1.0 - earth.E2) / w2 + h0) * elapsed
+    lam = l0 + v0[1] / ((n_rad + h0) * c0) * elapsed
     h = h0 - v0[2] * elapsed
-    v = v0[:, None] + np.cumsum(_to_n(sL, cL, so, co, u_e) + a_ref[:, None] * dt, axis=1)
+    trig = np.array([s0, c0, math.sin(l0), math.cos(l0)])
+    v = v0[:, None] + np.cumsum(_to_n(trig[0], trig[1], trig[2], trig[3], u_e)
+                                + a_ref[:, None] * dt, axis=1)
     passes = -1
     a = a_ref[:, None]
+    # bound on the contraction of one pass over the block (with a factor 2 of margin):
+    # Coriolis 2 w T, transport rate |v| T / R, gravity gradient and frame turn 3 g T^2 / R
+    T = float(elapsed[-1])
+    kappa = 2.0 * (2.0 * _W * T + 2.0 * float(np.abs(v0).max()) * T / 6.3e6
+                   + 3.0 * 9.9 * T * T / 6.3e6)
     for it in range(1, _MAX_PASSES + 1):
         vm = 0.5 * (_shift(v0, v) + v)
         sL, cL, so, co, a, RN, RE_cos = _rates(grav, 0.5 * (_shift(L0, L) + L),
@@ -430,7 +440,8 @@ def _block(grav: GravityFn | None, L0: float, l0: float, h0: float, v0: NDArray,
                         float(np.abs((L_new - L) * RN).max()),
                         float(np.abs((lam_new - lam) * RE_cos).max()))
         v, h, L, lam = v_new, h_new, L_new, lam_new
-        if dv_change <= _TOL_V and dr_change <= _TOL_R:
+        # the error left after this pass is below kappa / (1 - kappa) times its change
+        if kappa * dv_change <= _TOL_V and kappa * dr_change <= _TOL_R:
             passes = it
             break
     return L, lam, h, v, a[:, -1], passes
