@@ -120,8 +120,7 @@ def perturbed(name: str) -> sn.NavSeriesN:
         return sn.NavSeriesN(
             np.array([p.t for p in parts]), np.array([p.lat for p in parts]),
             np.array([p.lon for p in parts]), np.array([p.h for p in parts]),
-            np.array([p.v_n for p in parts]), np.array([p.C_pn for p in parts]),
-            np.zeros((len(parts), 3, 3)))
+            np.array([p.v_n for p in parts]), np.array([p.to_e().C_pe for p in parts]))
     return sn.integrate(s0, T_END, dtheta, dv)
 
 

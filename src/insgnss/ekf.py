@@ -606,7 +606,7 @@ class _Pending:
     """IMU intervals integrated but not yet folded into P."""
 
     r_e: list[NDArray] = field(default_factory=list)  # boundary states (first shared)
-    #: frame "n": boundary states packed as (lat, h, v_n, C_pn) rows of 14
+    #: frame "n": boundary states' (lat, lon, h, v_n), rows of 6
     n_state: list[NDArray] = field(default_factory=list)
     C_pe: list[NDArray] = field(default_factory=list)
     dv: list[NDArray] = field(default_factory=list)
@@ -674,6 +674,8 @@ class ErrorStateEKF:
         self._layout_e = errors_n.e_equivalent(self.layout) if self._frame_n else self.layout
         self._nav_n: strapdown_n.NavStateN | None = None
         self._nav_n_of: NavState | None = None
+        self._map: NDArray[np.float64] | None = None
+        self._map_of: strapdown_n.NavStateN | None = None
         n = self.layout.dim
         self._nav = nav0
         self.x = np.zeros(n)
@@ -859,9 +861,8 @@ class ErrorStateEKF:
         pend.C_pe.append(out.C_pe[1 - first:])
         if self._frame_n:
             k0 = 1 - first
-            pend.n_state.append(np.column_stack([
-                out_n.lat[k0:], out_n.h[k0:], out_n.v_n[k0:],
-                out_n.C_pn[k0:].reshape(-1, 9)]))
+            pend.n_state.append(np.column_stack([out_n.lat[k0:], out_n.lon[k0:], out_n.h[k0:],
+                                                 out_n.v_n[k0:]]))
         pend.dv.append(dv_p)
         pend.dt.append(dt)
         if self.config.closed_loop:
@@ -922,9 +923,10 @@ class ErrorStateEKF:
         r_b, C_b = r_e[edges], C_pe[edges]
         if self._frame_n:
             n_b = np.concatenate(pend.n_state)[edges]
+            C_pn = strapdown_n.C_en_of(n_b[:, 0], n_b[:, 1]) @ C_b
             mid = 0.5 * (n_b[1:] + n_b[:-1])
             Phi, Qd = errors_n.transition_n_unchecked(
-                self.layout, mid[:, 0], mid[:, 1], mid[:, 2:5], mid[:, 5:].reshape(-1, 3, 3),
+                self.layout, mid[:, 0], mid[:, 2], mid[:, 3:6], 0.5 * (C_pn[1:] + C_pn[:-1]),
                 f_g, dt_g, cfg.imu, cfg.gravity, cfg.include_gamma,
             )
         else:
@@ -1144,7 +1146,10 @@ class ErrorStateEKF:
                                         self.aux_nominal)
         if self._frame_n:  # one h(x) for both frames: H_n = H_e T (errors_n.e_from_n)
             s = self._state_n()
-            H = errors_n.jacobian_n(H, lay, s.lat, s.lon, s.h, s.v_n)
+            if self._map_of is not s:  # one map per epoch (feedback changes the state)
+                self._map = errors_n.nav_map(s.lat, s.lon, s.h, s.v_n)
+                self._map_of = s
+            H = errors_n.jacobian_n(H, lay, s.lat, s.lon, s.h, s.v_n, self._map)
         nu = z - H @ self.x
         new = joseph_update(self.x, self._P, nu, H, R)
         S, nis = new.S, new.nis

@@ -60,6 +60,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import earth
 from ._validate import as_array
+from .attitude import rodrigues
 from .errors import (
     Discrete,
     GravitySpec,
@@ -92,6 +93,7 @@ __all__ = [
     "e_from_n",
     "n_from_e",
     "covariance_e_from_n",
+    "nav_map",
     "jacobian_n",
     "ned_sigmas",
     "inject_error_n",
@@ -101,6 +103,7 @@ __all__ = [
 
 _I3 = np.eye(3)
 _W = earth.OMEGA_IE
+_SOMIGLIANA_K = earth.B * earth.GAMMA_P / (earth.A * earth.GAMMA_E) - 1.0
 _G_THETA = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # [e_D x]
 
 #: The n-frame navigation and gravity blocks, with their sizes.
@@ -206,8 +209,9 @@ def Theta(lat: ArrayLike, h: ArrayLike) -> NDArray[np.float64]:
     return _theta(np.sin(lat_a), np.cos(lat_a), h_a)
 
 
-def _theta(sL: NDArray, cL: NDArray, h: NDArray) -> NDArray:
-    M, N, _, _ = _radii(sL)
+def _theta(sL: NDArray, cL: NDArray, h: NDArray, radii: tuple[NDArray, NDArray] | None = None
+           ) -> NDArray:
+    M, N = _radii(sL)[:2] if radii is None else radii
     sL, cL, h, M, N = np.broadcast_arrays(sL, cL, h, M, N)
     out = np.zeros(sL.shape + (3, 3))
     out[..., 0, 1] = 1.0 / (N + h)
@@ -232,11 +236,13 @@ def _C_ne(sL: NDArray, cL: NDArray, so: NDArray, co: NDArray) -> NDArray:
     return out
 
 
-def _gravity_gradient_n(sL: NDArray, cL: NDArray, h: NDArray) -> NDArray:
+def _gravity_gradient_n(sL: NDArray, cL: NDArray, h: NDArray, N: NDArray | None = None
+                        ) -> NDArray:
     """``C_en (Gamma_e - Omega Omega) C_ne`` of the normal field (symmetric about z, so
     evaluated at longitude 0), (..., 3, 3)."""
     zero, one = np.zeros_like(sL), np.ones_like(sL)
-    M, N, _, _ = _radii(sL)
+    if N is None:
+        N = _radii(sL)[1]
     rc = (N + h) * cL
     r_e = np.stack([rc, zero, (N * (1.0 - earth.E2) + h) * sL], axis=-1)
     C = _C_ne(sL, cL, zero, one)
@@ -259,10 +265,14 @@ def _F_n(layout: StateLayout, lat: NDArray, h: NDArray, v_n: NDArray, C_pn: NDAr
     RN, RE = M + h, N + h
     vN, vE = v_n[..., 0], v_n[..., 1]
     tanL = sL / cL
-    zero = np.zeros(batch)
-    w_ie = np.stack(np.broadcast_arrays(_W * cL, zero, -_W * sL), axis=-1)
-    w_en = np.stack(np.broadcast_arrays(vE / RE, -vN / RN, -vE * tanL / RE), axis=-1)
-    Th = _theta(sL, cL, h)
+    w_ie = np.zeros(batch + (3,))
+    w_ie[..., 0] = _W * cL
+    w_ie[..., 2] = -_W * sL
+    w_en = np.empty(batch + (3,))
+    w_en[..., 0] = vE / RE
+    w_en[..., 1] = -vN / RN
+    w_en[..., 2] = -vE * tanL / RE
+    Th = _theta(sL, cL, h, (M, N))
     # derivatives with respect to dr_n through dL = dr_N / (M + h), dh = -dr_D
     W_ie = np.zeros(batch + (3, 3))
     W_ie[..., 0, 0] = -_W * sL / RN
@@ -283,11 +293,13 @@ def _F_n(layout: StateLayout, lat: NDArray, h: NDArray, v_n: NDArray, C_pn: NDAr
         if r is not None:
             Fvr = vx @ (2.0 * W_ie + W_en)
             if include_gamma:
-                Fvr = Fvr + _gravity_gradient_n(sL, cL, h)
+                Fvr = Fvr + _gravity_gradient_n(sL, cL, h, N)
                 # [g_n x] Theta, g_n = [0, 0, g]: the normal gravity's north component
                 # (1e-6 g per km of height) and the free-air model's error (1e-6 g)
                 # enter below 1e-11 s^-2 here
-                g_d = earth.somigliana(lat) * (1.0 - 2.0 * h / earth.A)
+                s2 = sL * sL
+                g_d = (earth.GAMMA_E * (1.0 + _SOMIGLIANA_K * s2) / np.sqrt(1.0 - earth.E2 * s2)
+                       * (1.0 - 2.0 * h / earth.A))
                 Fvr = Fvr + g_d[..., None, None] * _G_THETA @ Th
             F[..., v, r] = Fvr
         F[..., v, v] = -_skew(2.0 * w_ie + w_en) + vx @ Th
@@ -698,19 +710,36 @@ def covariance_e_from_n(P_n: ArrayLike, layout: StateLayout, lat: float, lon: fl
     return 0.5 * (out + out.T)
 
 
+def nav_map(lat: float, lon: float, h: float, v_n: NDArray) -> NDArray[np.float64]:
+    """The navigation and gravity part of :func:`e_from_n`, (4, 3, 3): ``C_ne``,
+    ``-C_ne [v_n x] Theta`` (dv_e from dr_n), ``-C_ne Theta`` (psi_e from dr_n), ``C_ne``
+    (dg). Not validated; float arithmetic (the filter's hot path)."""
+    sL, cL, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
+    w2 = 1.0 - earth.E2 * sL * sL
+    N = earth.A / math.sqrt(w2)
+    RE, RN = N + h, N * (1.0 - earth.E2) / w2 + h
+    C = np.array([[-sL * co, -so, -cL * co], [-sL * so, co, -cL * so], [cL, 0.0, -sL]])
+    Th = np.array([[0.0, 1.0 / RE, 0.0], [-1.0 / RN, 0.0, 0.0], [0.0, -sL / (cL * RE), 0.0]])
+    vN, vE, vD = float(v_n[0]), float(v_n[1]), float(v_n[2])
+    vx = np.array([[0.0, -vD, vE], [vD, 0.0, -vN], [-vE, vN, 0.0]])
+    CTh = C @ Th
+    return np.stack([C, -C @ vx @ Th, -CTh, C])
+
+
 def jacobian_n(H_e: NDArray, layout: StateLayout, lat: float, lon: float, h: float,
-               v_n: NDArray) -> NDArray[np.float64]:
+               v_n: NDArray, maps: NDArray | None = None) -> NDArray[np.float64]:
     """``H_n = H_e T``: a measurement's Jacobian for the n-frame error state.
 
     ``H_e`` is the Jacobian of :mod:`insgnss.measurements` on
     :func:`e_equivalent` (layout); only its navigation and gravity columns change.
-    Not validated (the filter's hot path).
+    ``maps`` is :func:`nav_map` at the state, if the caller has it. Not validated
+    (the filter's hot path).
     """
-    C, Th, vx = _nav_map(lat, lon, h, v_n)
+    C, A_v, A_p, _ = nav_map(lat, lon, h, v_n) if maps is None else maps
     H = H_e.copy()
     r, v, p = layout["dr_n"], layout["dv_n"], layout["phi_n"]
     Hr, Hv, Hp = H_e[:, r], H_e[:, v], H_e[:, p]
-    H[:, r] = Hr @ C - Hv @ (C @ vx @ Th) - Hp @ (C @ Th)
+    H[:, r] = Hr @ C + Hv @ A_v + Hp @ A_p
     H[:, v] = Hv @ C
     H[:, p] = Hp @ C
     if "dg_n" in layout:
@@ -735,16 +764,6 @@ def ned_sigmas(P: NDArray, layout: StateLayout, C_ne: NDArray) -> NDArray[np.flo
 # --- injecting and removing an error -----------------------------------------------------
 
 
-def _rodrigues(phi: NDArray) -> NDArray:
-    """exp([phi x]) for (..., 3)."""
-    a = np.sqrt(np.einsum("...i,...i->...", phi, phi))
-    K = _skew(phi)
-    small = a < 1e-8
-    s = np.where(small, 1.0 - a * a / 6.0, np.sin(a) / np.where(small, 1.0, a))
-    c = np.where(small, 0.5 - a * a / 24.0, (1.0 - np.cos(a)) / np.where(small, 1.0, a * a))
-    return _I3 + s[..., None, None] * K + c[..., None, None] * (K @ K)
-
-
 def _apply(nav_lat: NDArray, nav_lon: NDArray, nav_h: NDArray, v_n: NDArray, C_pn: NDArray,
            dx: NDArray, layout: StateLayout, sign: float
            ) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray]:
@@ -757,7 +776,7 @@ def _apply(nav_lat: NDArray, nav_lon: NDArray, nav_h: NDArray, v_n: NDArray, C_p
     lon = nav_lon + dr[..., 1] / ((N + nav_h) * np.cos(nav_lat))
     h = nav_h - dr[..., 2]
     v = v_n + sign * dx[..., layout["dv_n"]]
-    C = _rodrigues(-sign * dx[..., layout["phi_n"]]) @ C_pn
+    C = rodrigues(-sign * dx[..., layout["phi_n"]]) @ C_pn
     return lat, lon, h, v, C
 
 
@@ -817,6 +836,12 @@ def correct_nav_n(nav: NavStateN, dx: NDArray, layout: StateLayout) -> NavStateN
     >>> round(back.h, 9), bool(np.allclose(back.C_pn, s.C_pn))
     (100.0, True)
     """
-    lat, lon, h, v, C = _apply(np.asarray(nav.lat), np.asarray(nav.lon), np.asarray(nav.h),
-                               nav.v_n, nav.C_pn, dx, layout, -1.0)
-    return NavStateN.unchecked(nav.t, float(lat), float(lon), float(h), v, C)
+    dr = dx[layout["dr_n"]]
+    sL = math.sin(nav.lat)
+    w2 = 1.0 - earth.E2 * sL * sL
+    N = earth.A / math.sqrt(w2)
+    M = N * (1.0 - earth.E2) / w2
+    return NavStateN.unchecked(
+        nav.t, nav.lat - float(dr[0]) / (M + nav.h),
+        nav.lon - float(dr[1]) / ((N + nav.h) * math.cos(nav.lat)), nav.h + float(dr[2]),
+        nav.v_n - dx[layout["dv_n"]], rodrigues(dx[layout["phi_n"]]) @ nav.C_pn)

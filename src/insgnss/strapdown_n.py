@@ -99,6 +99,7 @@ __all__ = [
     "integrate",
     "integrate_unchecked",
     "gravity_n",
+    "C_en_of",
 ]
 
 GravityFn = Callable[[NDArray[np.float64]], NDArray[np.float64]]
@@ -292,10 +293,13 @@ class NavStateN:
 
     def to_e(self) -> NavState:
         """The same state in the e-frame representation (``r_e, v_e, C_pe``)."""
-        C_ne = earth.C_ne(self.lat, float(np.remainder(self.lon + np.pi, 2 * np.pi) - np.pi))
-        return NavState.unchecked(self.t, earth.geodetic_to_ecef(self.lat, self.lon_wrapped,
-                                                                 self.h),
-                                  C_ne @ self.v_n, C_ne @ self.C_pn)
+        sL, cL, so, co = (np.array([math.sin(self.lat)]), np.array([math.cos(self.lat)]),
+                          np.array([math.sin(self.lon)]), np.array([math.cos(self.lon)]))
+        C_ne = np.array([[-sL[0] * co[0], -so[0], -cL[0] * co[0]],
+                         [-sL[0] * so[0], co[0], -cL[0] * so[0]],
+                         [cL[0], 0.0, -sL[0]]])
+        r_e = _ecef(sL, cL, so, co, np.array([self.h]))[:, 0]
+        return NavState.unchecked(self.t, r_e, C_ne @ self.v_n, C_ne @ self.C_pn)
 
     @property
     def lon_wrapped(self) -> float:
@@ -318,10 +322,10 @@ class NavSeriesN:
         Times [s], latitude and (continuous) longitude [rad], height [m].
     v_n : ndarray, shape (n, 3)
         NED velocity [m/s].
-    C_pn : ndarray, shape (n, 3, 3)
-        Attitude, platform to NED.
     C_pe : ndarray, shape (n, 3, 3)
-        The same attitude relative to e (``C_ne C_pn``, a by-product of the algorithm).
+        Attitude relative to e (what the algorithm composes, ``C_pe = R_3 C_pi``).
+    C_pn : ndarray, shape (n, 3, 3)
+        Attitude, platform to NED, ``C_en C_pe`` (a property, evaluated on first use).
     """
 
     t: NDArray[np.float64]
@@ -329,15 +333,24 @@ class NavSeriesN:
     lon: NDArray[np.float64]
     h: NDArray[np.float64]
     v_n: NDArray[np.float64]
-    C_pn: NDArray[np.float64]
     C_pe: NDArray[np.float64]
+
+    @property
+    def C_pn(self) -> NDArray[np.float64]:
+        """Attitude, platform to NED, shape (n, 3, 3)."""
+        cached = self.__dict__.get("_C_pn")
+        if cached is None:
+            cached = C_en_of(self.lat, self.lon) @ self.C_pe
+            object.__setattr__(self, "_C_pn", cached)
+        return cached
 
     def __len__(self) -> int:
         return len(self.t)
 
     def __getitem__(self, k: int) -> NavStateN:
+        C_pn = C_en_of(self.lat[k : k + 1], self.lon[k : k + 1])[0] @ self.C_pe[k]
         return NavStateN.unchecked(float(self.t[k]), float(self.lat[k]), float(self.lon[k]),
-                                   float(self.h[k]), self.v_n[k], self.C_pn[k])
+                                   float(self.h[k]), self.v_n[k], C_pn)
 
     @property
     def final(self) -> NavStateN:
@@ -356,6 +369,19 @@ class NavSeriesN:
     def euler(self) -> NDArray[np.float64]:
         """Roll, pitch, yaw [rad], shape (n, 3)."""
         return np.stack(dcm_to_euler(self.C_pn), axis=-1)
+
+
+def C_en_of(lat: NDArray, lon: NDArray) -> NDArray[np.float64]:
+    """ECEF to NED, ``C_en = C_ne^T``, for arrays of latitudes and longitudes (n, 3, 3).
+
+    Not validated (the hot path; :func:`insgnss.earth.C_ne` is the checked one).
+    """
+    sL, cL, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
+    out = np.empty(np.shape(lat) + (3, 3))
+    out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = -sL * co, -sL * so, cL
+    out[..., 1, 0], out[..., 1, 1], out[..., 1, 2] = -so, co, 0.0
+    out[..., 2, 0], out[..., 2, 1], out[..., 2, 2] = -cL * co, -cL * so, -sL
+    return out
 
 
 # --- the block kernel ---------------------------------------------------------------------
@@ -447,10 +473,28 @@ def _block(grav: GravityFn | None, L0: float, l0: float, h0: float, v0: NDArray,
     return L, lam, h, v, a[:, -1], passes
 
 
+_SOMIGLIANA_K = earth.B * earth.GAMMA_P / (earth.A * earth.GAMMA_E) - 1.0
+
+
 def _initial_acceleration(grav: GravityFn | None, s: NavStateN) -> NDArray:
-    """The non-specific-force acceleration at a state (first guess of the first block)."""
-    one = np.ones(1)
-    return _rates(grav, s.lat * one, s.lon * one, s.h * one, s.v_n[:, None])[4][:, 0]
+    """A first guess of the non-specific-force acceleration at a state (first block).
+
+    Only the iteration's starting point: the normal gravity by Somigliana's formula
+    with the free-air gradient (good to 1e-5 g) and the Coriolis and transport terms;
+    the iteration itself evaluates the gravitation model.
+    """
+    sL, cL = math.sin(s.lat), math.cos(s.lat)
+    w2 = 1.0 - earth.E2 * sL * sL
+    n_rad = earth.A / math.sqrt(w2)
+    RN = n_rad * (1.0 - earth.E2) / w2 + s.h
+    RE = n_rad + s.h
+    g = (earth.GAMMA_E * (1.0 + _SOMIGLIANA_K * sL * sL) / math.sqrt(w2)
+         * (1.0 - 2.0 * s.h / earth.A))
+    vN, vE, vD = (float(x) for x in s.v_n)
+    wN = 2.0 * _W * cL + vE / RE
+    wE = -vN / RN
+    wD = -2.0 * _W * sL - vE * sL / (cL * RE)
+    return np.array([-(wE * vD - wD * vE), -(wD * vN - wN * vD), g - (wN * vE - wE * vN)])
 
 
 def _check_state_and_field(state: object, gravitation: object) -> None:
@@ -483,7 +527,7 @@ def integrate_unchecked(
     C_pe0 = C_ne0 @ state.C_pn
     if n == 0:
         return NavSeriesN(t_all, np.array([state.lat]), np.array([state.lon]),
-                          np.array([state.h]), state.v_n[None], state.C_pn[None], C_pe0[None])
+                          np.array([state.h]), state.v_n[None], C_pe0[None])
     dt = np.diff(t_all)
     dthT = np.empty((3, n + 1))
     dthT[:, 0] = dthp
@@ -524,14 +568,7 @@ def integrate_unchecked(
     # rotation Z_k = C_en(k) R_3(w dt) C_ne(k-1) applied interval by interval
     C_pe = quat_to_dcm(quat_mul(FrameRotationZ(theta).as_quat(), q).T)
     C_pe[0] = C_pe0
-    sL, cL, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
-    C_en = np.empty((n + 1, 3, 3))
-    C_en[:, 0, 0], C_en[:, 0, 1], C_en[:, 0, 2] = -sL * co, -sL * so, cL
-    C_en[:, 1, 0], C_en[:, 1, 1], C_en[:, 1, 2] = -so, co, 0.0
-    C_en[:, 2, 0], C_en[:, 2, 1], C_en[:, 2, 2] = -cL * co, -cL * so, -sL
-    C_pn = C_en @ C_pe
-    C_pn[0] = state.C_pn
-    return NavSeriesN(t_all, lat, lon, h, np.ascontiguousarray(v.T), C_pn, C_pe)
+    return NavSeriesN(t_all, lat, lon, h, np.ascontiguousarray(v.T), C_pe)
 
 
 def integrate(
