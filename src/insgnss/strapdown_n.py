@@ -113,6 +113,7 @@ MAX_LATITUDE_RAD = float(np.radians(89.9))
 _W = earth.OMEGA_IE
 _W2 = _W * _W
 _ZERO3 = np.zeros(3)
+_ZERO0 = np.zeros(())
 #: fixed-point tolerances of the block kernel: velocity [m/s] and position [m]
 _TOL_V = 1e-11
 _TOL_R = 1e-8
@@ -396,17 +397,23 @@ def _rates(grav: GravityFn | None, Lm: NDArray, lm: NDArray, hm: NDArray, vm: ND
     n_rad = earth.A / np.sqrt(w2)
     RN = n_rad * (1.0 - earth.E2) / w2 + hm
     RE = n_rad + hm
-    g = _gravity_n(grav, sL, cL, so, co, hm)
+    RE_cos = RE * cL
+    if grav is None:  # the normal field, in the meridian plane (no east component)
+        gx, _, gz = earth.gravitation_xyz(RE_cos, _ZERO0, (n_rad * (1.0 - earth.E2) + hm) * sL)
+        gx = gx + _W2 * RE_cos
+        gN, gE, gD = -sL * gx + cL * gz, 0.0, -cL * gx - sL * gz
+    else:
+        gN, gE, gD = _gravity_n(grav, sL, cL, so, co, hm)
     # 2 omega_ie + omega_en (Groves eqs. 5.41, 5.44)
-    wN = 2.0 * _W * cL + vm[1] / RE
-    wE = -vm[0] / RN
-    wD = -2.0 * _W * sL - vm[1] * sL / (cL * RE)
-    a = np.array([
-        g[0] - (wE * vm[2] - wD * vm[1]),
-        g[1] - (wD * vm[0] - wN * vm[2]),
-        g[2] - (wN * vm[1] - wE * vm[0]),
-    ])
-    return sL, cL, so, co, a, RN, RE * cL
+    vN, vE, vD = vm[0], vm[1], vm[2]
+    wN = 2.0 * _W * cL + vE / RE
+    wE = -vN / RN
+    wD = -2.0 * _W * sL - vE * sL / RE_cos
+    a = np.empty_like(vm)
+    np.subtract(gN, wE * vD - wD * vE, out=a[0])
+    np.subtract(gE, wD * vN - wN * vD, out=a[1])
+    np.subtract(gD, wN * vE - wE * vN, out=a[2])
+    return sL, cL, so, co, a, RN, RE_cos
 
 
 def _shift(x0: ArrayLike, x: NDArray) -> NDArray:
