@@ -93,6 +93,7 @@ class DriveSetup:
     #: Allan deviation at the standstills, level from the GNSS innovations while
     #: moving) instead of the hand factors of ``imu``; its bias models are kept
     noise_from_data: bool = False
+    frame: str = "e"  #: "e" (ECEF, psi angle) or "n" (local NED, phi angle; docs/nframe.md)
 
 
 @dataclass(frozen=True)
@@ -166,7 +167,7 @@ def run(setup: DriveSetup = DriveSetup()) -> DriveRun:
     tic = time.process_time()
     lc = loosely_coupled(imu, gnss, spec, outages=outages if setup.with_outages else [],
                          modify_measurements=lock_trigger if jump is not None else None,
-                         **common)
+                         frame=setup.frame, **common)
     runtime = time.process_time() - tic
     # without outages, the same windows are scored (the filter saw the fixes there)
     summary = score_outages(lc.result, gnss, scored, lc.lever_arm_p)

@@ -534,9 +534,13 @@ class Initialisation:
         yaw = float(self.nav.euler[2])
         Rz = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0],
                        [0.0, 0.0, 1.0]])
-        for block, cov_n in (("dx_e", np.diag(self.sigma_r_n_m**2)),
-                             ("dv_e", np.diag(self.sigma_v_n_mps**2)),
-                             ("psi_e", Rz @ np.diag(self.sigma_att_rad**2) @ Rz.T)):
+        if config.frame == "n":  # the n-frame blocks (dr_n, dv_n, phi_n) are NED already
+            Cne = np.eye(3)
+        blocks = ("dr_n", "dv_n", "phi_n") if config.frame == "n" else ("dx_e", "dv_e", "psi_e")
+        for block, cov_n in zip(blocks, (np.diag(self.sigma_r_n_m**2),
+                                         np.diag(self.sigma_v_n_mps**2),
+                                         Rz @ np.diag(self.sigma_att_rad**2) @ Rz.T),
+                                strict=True):
             P[lay[block], lay[block]] = Cne @ cov_n @ Cne.T
         return P
 

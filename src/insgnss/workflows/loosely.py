@@ -238,6 +238,7 @@ def loosely_coupled(
     moving_min_speed_mps: float = 5.0,
     t_end: float | None = None,
     layout: StateLayout | None = None,
+    frame: str = "e",
     gates: Mapping[str, float] | None = None,
     gate_recover_after: int = 2,
     cov_step_s: float = 0.25,
@@ -303,6 +304,10 @@ def loosely_coupled(
         Stop the run here [s]; default the end of the IMU data.
     layout, gates, gate_recover_after, cov_step_s
         Of :class:`~insgnss.ekf.FilterConfig`.
+    frame : {"e", "n"}
+        The filter's mechanisation and error model (``FilterConfig.frame``): the
+        e-frame psi-angle one (default) or the local-level (NED) phi-angle one
+        (``docs/nframe.md``).
     record_interval_s : float
         Of the run.
     zupt_max_gnss_speed_mps : float
@@ -444,7 +449,7 @@ def loosely_coupled(
 
     config = FilterConfig(spec, layout=layout, initial=start.initial_sigmas(),
                           cov_step_s=cov_step_s, gates=dict(gates or {}),
-                          gate_recover_after=gate_recover_after)
+                          gate_recover_after=gate_recover_after, frame=frame)
     kf = ErrorStateEKF(start.nav, config, start.covariance(config))
     result = kf.run(body.t[keep], body.dtheta[keep], body.dv[keep], meas,
                     outages=list(outages), record_interval_s=record_interval_s)
