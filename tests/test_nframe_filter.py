@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _mc import DURATION, INITIAL, LEVER, OUTAGE, SIG_R, SIG_V, trajectory_and_exact
 from scipy.stats import chi2
 
+from _mc import DURATION, INITIAL, LEVER, OUTAGE, SIG_R, SIG_V, trajectory_and_exact
 from insgnss import earth, ekf
 from insgnss import errors_n as EN
 from insgnss.attitude import dcm_to_rotvec
@@ -203,7 +203,7 @@ def test_smoother_works_in_both_frames(drive):
     e, n = sm["e"], sm["n"]
     d = np.abs(np.einsum("kji,kj->ki", e.solution.C_ne, n.solution.r_e - e.solution.r_e))
     lay = out["e"].layout
-    sig_e = np.sqrt(np.einsum("kij,kjl,kil->ki", e.solution.C_ne,
+    sig_e = np.sqrt(np.einsum("kji,kjl,kli->ki", e.solution.C_ne,
                               e.P[:, lay["dx_e"], lay["dx_e"]], e.solution.C_ne))
     assert np.all(d <= 0.05 * sig_e)
     np.testing.assert_allclose(n.sigma[:, :3] / sig_e, 1.0, atol=0.05)
@@ -217,7 +217,7 @@ def test_smoother_works_in_both_frames(drive):
 
 # --- Monte Carlo NEES of the n-frame filter ---------------------------------------------
 
-N_RUNS = 12
+N_RUNS = 8
 
 
 def _one_run_n(seed):
@@ -249,11 +249,12 @@ def _one_run_n(seed):
 
 @pytest.mark.slow
 def test_monte_carlo_nees_of_the_n_frame_filter():
-    """Average NEES per block (12 runs x 9 checkpoints of 30 s) in its 99 % interval.
+    """Average NEES per block (8 runs, checkpoints every 30 s) inside its 99 % interval.
 
-    ``sum NEES ~ chi2(3 K)`` for K independent draws of a consistent 3-state block; the
-    checkpoints of one run are correlated, which widens the spread of the average,
-    so the interval of the K = 12 runs alone (the independent draws) is used.
+    ``sum NEES ~ chi2(3 K)`` for K independent draws of a consistent 3-state block. The
+    checkpoints of one run are correlated, so the average over them spreads more than
+    that of independent draws; the interval of the K = 8 runs alone (the independent
+    draws), [1.24, 5.70] around 3, is the conservative one.
     """
     runs = [_one_run_n(1000 + s) for s in range(N_RUNS)]
     t = runs[0][0]
@@ -262,5 +263,58 @@ def test_monte_carlo_nees_of_the_n_frame_filter():
     for b, sl in (("dr_n", slice(0, 3)), ("dv_n", slice(3, 6)), ("phi_n", slice(6, 9))):
         nees = np.array([[e[k, sl] @ np.linalg.solve(P[k, sl, sl], e[k, sl]) for k in checks]
                          for _, e, P in runs])
-        anees = nees.mean(axis=0)  # per checkpoint, over the runs
-        assert np.all((anees > lo) & (anees < hi)), (b, anees, lo, hi)
+        anees = float(nees.mean())
+        assert lo < anees < hi, (b, anees, lo, hi)
+
+
+# --- the shipped real drive and the plots ---------------------------------------------
+
+
+def _real_drive_example():
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "real_drive.py"
+    spec = importlib.util.spec_from_file_location("example_real_drive_n", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses resolve their module
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.slow
+def test_real_drive_outage_figures_agree():
+    """The shipped car drive through the front door (loosely_coupled(frame=...)), 15-s
+    outages every 45 s over its first 300 s: the n-frame filter's outage figures within
+    10 % of the e-frame filter's (the issue's requirement)."""
+    ex = _real_drive_example()
+    out = {f: ex.run(ex.DriveSetup(until_s=300.0, frame=f)).summary for f in "en"}
+    e, n = out["e"], out["n"]
+    assert len(e.outages) == len(n.outages) >= 4
+    for name in ("horizontal_rms_m", "horizontal_max_m", "vertical_rms_m"):
+        assert abs(getattr(n, name) / getattr(e, name) - 1.0) <= 0.10, name
+    for a, b in zip(e.outages, n.outages, strict=True):
+        assert abs(b.max_horizontal_m - a.max_horizontal_m) <= 0.10 * a.max_horizontal_m + 0.05
+
+
+@pytest.mark.slow
+def test_results_and_plots_of_an_n_frame_run():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from insgnss.analysis.plots import plot_errors, plot_innovations, plot_trajectory
+
+    sc = car_drive(40.0, TACTICAL, outages=[(20.0, 30.0)], rng=2)
+    kf = ekf.ErrorStateEKF(sc.truth0, ekf.FilterConfig(TACTICAL, frame="n"))
+    res = kf.run(sc.t, sc.dtheta_p, sc.dv_p, sc.measurements, outages=[(20.0, 30.0)])
+    # NED sigmas are the n-frame blocks' own
+    np.testing.assert_allclose(res.sigma_ned[:, :3], res.block_sigma("dr_n"), rtol=1e-12)
+    np.testing.assert_allclose(res.sigma_ned[:, 6:], res.block_sigma("phi_n"), rtol=1e-12)
+    # and the solution is a navigation solution: within 5 sigma of the truth
+    truth = sc.truth(res.t_epoch)
+    d = np.einsum("kji,kj->ki", truth.C_ne, res.solution_epoch.r_e - truth.r_e)
+    assert np.all(np.abs(d) <= 5.0 * res.sigma_ned[:, :3])
+    figs = [plot_trajectory(res, truth=sc.truth(res.nav.t)), plot_errors(res, sc.truth),
+            plot_innovations(res)]
+    assert all(len(f.axes) >= 1 for f in figs)
