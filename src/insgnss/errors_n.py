@@ -54,6 +54,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -251,7 +252,13 @@ def _gravity_gradient_n(sL: NDArray, cL: NDArray, h: NDArray, N: NDArray | None 
 
 def _F_n(layout: StateLayout, lat: NDArray, h: NDArray, v_n: NDArray, C_pn: NDArray,
          f_p: NDArray, betas: tuple[float, float, float], include_gamma: bool) -> NDArray:
-    """F of the phi-angle model (module docstring) on validated arrays, broadcast."""
+    """F of the phi-angle model (module docstring) on validated arrays, broadcast.
+
+    The navigation blocks are written out element by element (the products of
+    the skew matrices with ``Theta`` and with ``W_ie``, ``W_en``, whose only non-zero
+    columns are north and down), which keeps the number of array operations small
+    for the filter's short stacks of sub-steps.
+    """
     batch = np.broadcast_shapes(lat.shape, h.shape, v_n.shape[:-1], C_pn.shape[:-2],
                                 f_p.shape[:-1])
     F = np.zeros(batch + (layout.dim, layout.dim))
@@ -262,49 +269,60 @@ def _F_n(layout: StateLayout, lat: NDArray, h: NDArray, v_n: NDArray, C_pn: NDAr
     beta_a, beta_w, beta_g = betas
     sL, cL = np.sin(lat), np.cos(lat)
     M, N, dM, dN = _radii(sL)
-    RN, RE = M + h, N + h
-    vN, vE = v_n[..., 0], v_n[..., 1]
+    iRN, iRE = 1.0 / (M + h), 1.0 / (N + h)
     tanL = sL / cL
-    w_ie = np.zeros(batch + (3,))
-    w_ie[..., 0] = _W * cL
-    w_ie[..., 2] = -_W * sL
-    w_en = np.empty(batch + (3,))
-    w_en[..., 0] = vE / RE
-    w_en[..., 1] = -vN / RN
-    w_en[..., 2] = -vE * tanL / RE
-    Th = _theta(sL, cL, h, (M, N))
-    # derivatives with respect to dr_n through dL = dr_N / (M + h), dh = -dr_D
-    W_ie = np.zeros(batch + (3, 3))
-    W_ie[..., 0, 0] = -_W * sL / RN
-    W_ie[..., 2, 0] = -_W * cL / RN
-    W_en = np.zeros(batch + (3, 3))
-    W_en[..., 0, 0] = -vE * dN / RE**2 / RN
-    W_en[..., 1, 0] = vN * dM / RN**2 / RN
-    W_en[..., 2, 0] = -vE * (1.0 / (cL * cL * RE) - tanL * dN / RE**2) / RN
-    W_en[..., 0, 2] = vE / RE**2
-    W_en[..., 1, 2] = -vN / RN**2
-    W_en[..., 2, 2] = -vE * tanL / RE**2
-    vx = _skew(np.broadcast_to(v_n, batch + (3,)))
+    tE = tanL * iRE
+    vN, vE, vD = v_n[..., 0], v_n[..., 1], v_n[..., 2]
+    # omega_en (transport rate) and omega_ie in n
+    enN, enE, enD = vE * iRE, -vN * iRN, -vE * tE
+    ieN, ieD = _W * cL, -_W * sL
+    # VT = [v x] Theta (its third column is zero, as is its (1, 0) element)
+    VT00, VT01 = vD * iRN, -vE * tE
+    VT11 = vD * iRE + vN * tE
+    VT20, VT21 = -vN * iRN, -vE * iRE
+    # north (c0) and down (c2) columns of W_ie and W_en (d / d dr_n, velocity held)
+    wie0 = (-_W * sL * iRN, 0.0, -_W * cL * iRN)
+    wen0 = (-vE * dN * iRE * iRE * iRN, vN * dM * iRN * iRN * iRN,
+            -vE * (iRE / (cL * cL) - tanL * dN * iRE * iRE) * iRN)
+    wen2 = (vE * iRE * iRE, -vN * iRN * iRN, -vE * tanL * iRE * iRE)
+
+    def put(rows: slice, cols: slice, M3: Any) -> None:
+        for i in range(3):
+            for j in range(3):
+                val = M3[i][j]
+                if val is not None:
+                    F[..., rows.start + i, cols.start + j] = val
+
     if r is not None:
-        F[..., r, r] = -_skew(w_en) - vx @ Th
+        put(r, r, ((-VT00, enD - VT01, -enE), (-enD, -VT11, enN),
+                   (enE - VT20, -enN - VT21, None)))
         if v is not None:
             F[..., r, v] = _I3
     if v is not None:
         if r is not None:
-            Fvr = vx @ (2.0 * W_ie + W_en)
+            u0 = [2.0 * wie0[k] + wen0[k] for k in range(3)]  # column N of 2 W_ie + W_en
+            u2 = wen2  # column D (W_ie has none)
+            x0 = (vE * u0[2] - vD * u0[1], vD * u0[0] - vN * u0[2], vN * u0[1] - vE * u0[0])
+            x2 = (vE * u2[2] - vD * u2[1], vD * u2[0] - vN * u2[2], vN * u2[1] - vE * u2[0])
+            put(v, r,
+                ((x0[0], None, x2[0]), (x0[1], None, x2[1]), (x0[2], None, x2[2])))
             if include_gamma:
-                Fvr = Fvr + _gravity_gradient_n(sL, cL, h, N)
-                # [g_n x] Theta, g_n = [0, 0, g]: the normal gravity's north component
-                # (1e-6 g per km of height) and the free-air model's error (1e-6 g)
-                # enter below 1e-11 s^-2 here
+                # G_n = C_en (Gamma_e - Omega Omega) C_ne + [g_n x] Theta, g_n = [0, 0, g]:
+                # [e_D x] Theta = diag(1/(M+h), 1/(N+h), 0). The normal gravity's north
+                # component (1e-6 g per km of height) and the free-air model's error
+                # (1e-6 g) enter below 1e-11 s^-2
                 s2 = sL * sL
                 g_d = (earth.GAMMA_E * (1.0 + _SOMIGLIANA_K * s2) / np.sqrt(1.0 - earth.E2 * s2)
                        * (1.0 - 2.0 * h / earth.A))
-                Fvr = Fvr + g_d[..., None, None] * _G_THETA @ Th
-            F[..., v, r] = Fvr
-        F[..., v, v] = -_skew(2.0 * w_ie + w_en) + vx @ Th
+                F[..., v, r] += _gravity_gradient_n(sL, cL, h, N)
+                F[..., v.start, r.start] += g_d * iRN
+                F[..., v.start + 1, r.start + 1] += g_d * iRE
+        wN, wE, wD = 2.0 * ieN + enN, enE, 2.0 * ieD + enD
+        put(v, v, ((VT00, wD + VT01, -wE), (-wD, VT11, wN), (wE + VT20, -wN + VT21, None)))
         if p is not None:
-            F[..., v, p] = _skew(np.einsum("...ij,...j->...i", C_pn, f_p))
+            an = np.einsum("...ij,...j->...i", C_pn, f_p)
+            put(v, p, ((None, -an[..., 2], an[..., 1]), (an[..., 2], None, -an[..., 0]),
+                       (-an[..., 1], an[..., 0], None)))
         if a is not None:
             F[..., v, a] = C_pn
         if a0 is not None:
@@ -313,10 +331,12 @@ def _F_n(layout: StateLayout, lat: NDArray, h: NDArray, v_n: NDArray, C_pn: NDAr
             F[..., v, g] = _I3
     if p is not None:
         if r is not None:
-            F[..., p, r] = W_ie + W_en
+            put(p, r, ((wie0[0] + wen0[0], None, wen2[0]), (wen0[1], None, wen2[1]),
+                       (wie0[2] + wen0[2], None, wen2[2])))
         if v is not None:
-            F[..., p, v] = Th
-        F[..., p, p] = -_skew(w_ie + w_en)
+            put(p, v, ((None, iRE, None), (-iRN, None, None), (None, -tE, None)))
+        oN, oE, oD = ieN + enN, enE, ieD + enD
+        put(p, p, ((None, oD, -oE), (-oD, None, oN), (oE, -oN, None)))
         if w is not None:
             F[..., p, w] = -C_pn
         if w0 is not None:

@@ -530,7 +530,7 @@ def integrate_unchecked(
     t_all = np.empty(n + 1)
     t_all[0] = state.t
     t_all[1:] = t
-    C_ne0 = earth.C_ne(state.lat, state.lon_wrapped)
+    C_ne0 = C_en_of(np.array(state.lat), np.array(state.lon)).T
     C_pe0 = C_ne0 @ state.C_pn
     if n == 0:
         return NavSeriesN(t_all, np.array([state.lat]), np.array([state.lon]),
