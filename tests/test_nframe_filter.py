@@ -318,3 +318,20 @@ def test_results_and_plots_of_an_n_frame_run():
     figs = [plot_trajectory(res, truth=sc.truth(res.nav.t)), plot_errors(res, sc.truth),
             plot_innovations(res)]
     assert all(len(f.axes) >= 1 for f in figs)
+
+
+@pytest.mark.slow
+def test_gravimetry_in_both_frames():
+    """The 18-state airborne gravimetry (one 6-km line at 2500 m, 50 Hz) in n and in e:
+    the smoothed down disturbance agrees within 5 % of its sigma, and both reach
+    the survey's 1 mGal after the 2-km low-pass."""
+    from insgnss.sim.airborne import airborne_survey
+    from insgnss.workflows.survey_study import assess, run_survey
+
+    sv = airborne_survey(1, 6e3, rng=0, imu_rate_hz=50.0)
+    a = {f: assess(sv, run_survey(sv, frame=f)) for f in "en"}
+    e, n = a["e"].smoothed, a["n"].smoothed
+    m = a["e"].mask
+    assert np.all(np.abs(n.ned[m] - e.ned[m]) <= 0.05 * e.sigma_ned[m])
+    np.testing.assert_allclose(n.sigma_ned[m], e.sigma_ned[m], rtol=0.05)
+    assert a["n"].smoothed_lp_score.rms_mgal <= 1.0

@@ -134,7 +134,7 @@ class GravityEstimate(NamedTuple):
 
 
 def gravity_output(est: FilterResult | SmoothedResult) -> GravityEstimate:
-    """The estimated disturbance (``-dg_e``) in local NED with its sigmas from ``P``.
+    """The estimated disturbance (``-dg_e``, or ``-dg_n``) in local NED with its sigmas from ``P``.
 
     Works on the forward filter (posterior ``x``, ``P``) or the smoother.
     """
@@ -147,12 +147,17 @@ def gravity_output(est: FilterResult | SmoothedResult) -> GravityEstimate:
         lay, x, P, nav = est.layout, est.x, est.smoother.P_post, est.solution_epoch
     else:
         raise TypeError(f"Expected a FilterResult or SmoothedResult, got {type(est).__name__}")
-    if "dg_e" not in lay.names:
-        raise ValueError(f"Expected a layout with 'dg_e', got {lay.names}")
-    g = lay["dg_e"]
-    Cne = nav.C_ne
-    ned = -np.einsum("kji,kj->ki", Cne, x[:, g])
-    cov = np.einsum("kji,kjl,klm->kim", Cne, P[:, g, g], Cne)
+    if "dg_n" in lay.names:  # the n-frame filter (frame="n"): dg_n is in NED already
+        g = lay["dg_n"]
+        ned = -x[:, g]
+        cov = P[:, g, g]
+    elif "dg_e" in lay.names:
+        g = lay["dg_e"]
+        Cne = nav.C_ne
+        ned = -np.einsum("kji,kj->ki", Cne, x[:, g])
+        cov = np.einsum("kji,kjl,klm->kim", Cne, P[:, g, g], Cne)
+    else:
+        raise ValueError(f"Expected a layout with 'dg_e' (or 'dg_n'), got {lay.names}")
     sig = np.sqrt(np.maximum(np.einsum("kii->ki", cov), 0.0))
     return GravityEstimate(nav.t.copy(), nav.r_e.copy(), ned, sig)
 

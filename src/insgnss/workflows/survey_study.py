@@ -9,7 +9,7 @@ with :mod:`insgnss.workflows.gravimetry`.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -85,6 +85,7 @@ def run_survey(
     initial: InitialSigmas = SURVEY_INITIAL,
     cov_step_s: float = 0.1,
     rng: np.random.Generator | int | None = 1,
+    frame: str = "e",
 ) -> SurveyRun:
     """Run the 18-state closed-loop filter and the RTS smoother over a survey.
 
@@ -103,6 +104,9 @@ def run_survey(
         from it (``rng``).
     cov_step_s : float
         Covariance sub-step (see :class:`insgnss.ekf.FilterConfig`).
+    frame : {"e", "n"}
+        The filter's frame (``FilterConfig.frame``; ``docs/nframe.md``); the initial
+        error is the same draw (made in e) for both.
 
     Returns
     -------
@@ -125,6 +129,9 @@ def run_survey(
     dx0 = np.zeros(GRAV18.dim)
     dx0[nav_blocks] = L @ rng.standard_normal(nav_blocks.stop)
     nav0 = inject_error(truth0, dx0, GRAV18)
+    if frame != "e":  # the same initial error (drawn in e), the filter in that frame
+        cfg = replace(cfg, frame=frame)
+        P0 = initial_covariance(truth0, cfg)
     kf = ErrorStateEKF(nav0, cfg, P0)
     t0 = time.perf_counter()
     res = kf.run(sc.t, sc.dtheta_p, sc.dv_p, sc.measurements, record_interval_s=0.0,
