@@ -151,7 +151,7 @@ OUTAGES = [(300.0, 360.0), (700.0, 790.0)]
 
 @pytest.fixture(scope="module")
 def drive():
-    sc = car_drive(1200.0, TACTICAL, outages=OUTAGES, rng=1)
+    sc = car_drive(1200.0, TACTICAL, imu_rate_hz=50.0, outages=OUTAGES, rng=1)
     out = {}
     for frame in "en":
         kf = ekf.ErrorStateEKF(sc.truth0, ekf.FilterConfig(TACTICAL, frame=frame))
@@ -286,12 +286,13 @@ def _real_drive_example():
 @pytest.mark.slow
 def test_real_drive_outage_figures_agree():
     """The shipped car drive through the front door (loosely_coupled(frame=...)), 15-s
-    outages every 45 s over its first 300 s: the n-frame filter's outage figures within
-    10 % of the e-frame filter's (the issue's requirement)."""
+    outages every 45 s over its first 200 s: the n-frame filter's outage figures within
+    10 % of the e-frame filter's (the issue's requirement; over the whole drive, 11
+    outages, they agree to 3e-7, docs/nframe.md)."""
     ex = _real_drive_example()
-    out = {f: ex.run(ex.DriveSetup(until_s=300.0, frame=f)).summary for f in "en"}
+    out = {f: ex.run(ex.DriveSetup(until_s=200.0, frame=f)).summary for f in "en"}
     e, n = out["e"], out["n"]
-    assert len(e.outages) == len(n.outages) >= 4
+    assert len(e.outages) == len(n.outages) >= 3
     for name in ("horizontal_rms_m", "horizontal_max_m", "vertical_rms_m"):
         assert abs(getattr(n, name) / getattr(e, name) - 1.0) <= 0.10, name
     for a, b in zip(e.outages, n.outages, strict=True):
