@@ -101,8 +101,9 @@ def perturbed(name: str) -> sn.NavSeriesN:
         dtheta = DTHETA_P + d * _gm_integral(BETA["dw_p"], T_START, T_END)[:, None]
     elif name == "dg_n":
         # the model's gravitation off by dg_n(t) = dg0 exp(-beta t) (NED), piecewise
-        # constant over chunks of 0.05 s at the chunk's middle (second order, 1e-7 relative)
-        chunk = 5
+        # constant over chunks of 0.2 s at the chunk's middle: the midpoint rule's
+        # relative error (beta h)^2 / 24 = 7e-6
+        chunk = 20
         parts = [s0]
         s, prev = s0, (None, None)
         for a in range(0, N_IMU, chunk):
@@ -184,9 +185,28 @@ BLOCKS = [("dr_n", "dr_n"), ("dr_n", "dv_n"), ("dv_n", "dr_n"), ("dv_n", "dv_n")
           ("dw_p", "dw_p"), ("dg_n", "dg_n")]
 
 
+GROUP = 10  # IMU intervals per sub-step of the mutation test (0.1 s)
+
+
 @pytest.fixture(scope="module")
 def model10():
-    return midpoint_model(EN.GRAV18_N, N_IMU)
+    """F, G, Qc over 10 s at the midpoints of 0.1-s sub-steps (the filter's way)."""
+    n, k = nominal(), np.arange(0, N_IMU + 1, GROUP)
+    lat = 0.5 * (n.lat[k[1:]] + n.lat[k[:-1]])
+    h = 0.5 * (n.h[k[1:]] + n.h[k[:-1]])
+    v = 0.5 * (n.v_n[k[1:]] + n.v_n[k[:-1]])
+    C = 0.5 * (n.C_pn[k[1:]] + n.C_pn[k[:-1]])
+    f = (DV_P.reshape(-1, GROUP, 3).sum(axis=1) / (GROUP * DT[0]))
+    F = EN.F_matrix_n(EN.GRAV18_N, lat, h, v, C, f, IMU, GRAVITY)
+    G, Qc = EN.noise_input_n(EN.GRAV18_N, C, IMU, GRAVITY)
+    return F, G, Qc, (lat, h, v, C, f), np.full(len(lat), GROUP * DT[0])
+
+
+def test_the_mutation_model_itself_passes(model10):
+    F, G, Qc, _, dt = model10
+    Phi, _ = E.propagate(*E.discretize(F, G, Qc, dt, method="series"))
+    res = residuals(EN.GRAV18_N, N_IMU, Phi)
+    assert max(r[0] for r in res.values()) < 1e-2
 
 
 def test_every_block_of_F_is_nonzero(model10):
@@ -198,10 +218,10 @@ def test_every_block_of_F_is_nonzero(model10):
 @pytest.mark.parametrize("row,col", BLOCKS, ids=[f"{r}-{c}" for r, c in BLOCKS])
 def test_F_check_catches_a_sign_flip(model10, row, col):
     layout = EN.GRAV18_N
-    F, G, Qc, _ = model10
+    F, G, Qc, _, dt = model10
     F = F.copy()
     F[..., layout[row], layout[col]] *= -1.0
-    Phi, _ = E.propagate(*E.discretize(F, G, Qc, DT, method="series"))
+    Phi, _ = E.propagate(*E.discretize(F, G, Qc, dt, method="series"))
     res = residuals(layout, N_IMU, Phi)
     assert max(r[0] for r in res.values()) > 0.1  # ten times the pass threshold
 

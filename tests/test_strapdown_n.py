@@ -120,9 +120,9 @@ def _dynamic_increments(n, dt, seed=0):
         (n, 3))) * dt
 
 
-@pytest.mark.parametrize("block_seconds", [10.0, 0.3])
+@pytest.mark.parametrize("block_seconds", [10.0, 0.15])
 def test_batch_equals_step(block_seconds):
-    n, dt = 150, 0.005
+    n, dt = 80, 0.005
     t, dth, dv = _dynamic_increments(n, dt)
     s0 = NavStateN.from_geodetic(0.0, 0.7, 2.0, 300.0, v_n=[30.0, -5.0, 1.0], roll=0.1,
                                  pitch=-0.05, yaw=2.0)
@@ -132,7 +132,7 @@ def test_batch_equals_step(block_seconds):
     for k in range(n):
         p = prev if k == 0 else (dth[k - 1], dv[k - 1])
         s = strapdown_n.step(s, t[k], dth[k], dv[k], *p)
-        if k in (0, 59, n - 1):
+        if k in (0, 39, n - 1):
             o = out[k + 1]
             # both solve the same recurrences to the fixed-point tolerances (1e-8 m,
             # 1e-11 m/s per block); rounding of lat (ulp 1.1e-16 rad = 7e-10 m) per step
