@@ -440,17 +440,19 @@ def _block(grav: GravityFn | None, L0: float, l0: float, h0: float, v0: NDArray,
     Returns lat, lon, h (m,), v (3, m) at the interval ends, the last midpoint
     acceleration (3,) and the number of passes (-1 if not converged).
     """
-    # first guess: the position moving on with the initial velocity (dead reckoning)
+    # first guess: the velocity with the NED frame and the non-specific-force
+    # acceleration of the block's start, the position integrated from it
     s0, c0 = math.sin(L0), math.cos(L0)
     w2 = 1.0 - earth.E2 * s0 * s0
     n_rad = earth.A / math.sqrt(w2)
-    elapsed = np.cumsum(dt)
-    L = L0 + v0[0] / (n_rad * (1.0 - earth.E2) / w2 + h0) * elapsed
-    lam = l0 + v0[1] / ((n_rad + h0) * c0) * elapsed
-    h = h0 - v0[2] * elapsed
     trig = np.array([s0, c0, math.sin(l0), math.cos(l0)])
     v = v0[:, None] + np.cumsum(_to_n(trig[0], trig[1], trig[2], trig[3], u_e)
                                 + a_ref[:, None] * dt, axis=1)
+    vm_dt = 0.5 * (_shift(v0, v) + v) * dt
+    elapsed = np.cumsum(dt)
+    L = L0 + np.cumsum(vm_dt[0]) / (n_rad * (1.0 - earth.E2) / w2 + h0)
+    lam = l0 + np.cumsum(vm_dt[1]) / ((n_rad + h0) * c0)
+    h = h0 - np.cumsum(vm_dt[2])
     passes = -1
     a = a_ref[:, None]
     # bound on the contraction of one pass over the block (with a factor 2 of margin):
@@ -481,27 +483,33 @@ def _block(grav: GravityFn | None, L0: float, l0: float, h0: float, v0: NDArray,
 
 
 _SOMIGLIANA_K = earth.B * earth.GAMMA_P / (earth.A * earth.GAMMA_E) - 1.0
+_M_GEO = earth.OMEGA_IE**2 * earth.A**2 * earth.B / earth.GM  # WGS84 m = w^2 a^2 b / GM
 
 
 def _initial_acceleration(grav: GravityFn | None, s: NavStateN) -> NDArray:
     """A first guess of the non-specific-force acceleration at a state (first block).
 
     Only the iteration's starting point: the normal gravity by Somigliana's formula
-    with the free-air gradient (good to 1e-5 g) and the Coriolis and transport terms;
-    the iteration itself evaluates the gravitation model.
+    with its second-order height terms and the Coriolis and transport terms; the
+    iteration itself evaluates the gravitation model.
     """
     sL, cL = math.sin(s.lat), math.cos(s.lat)
     w2 = 1.0 - earth.E2 * sL * sL
     n_rad = earth.A / math.sqrt(w2)
     RN = n_rad * (1.0 - earth.E2) / w2 + s.h
     RE = n_rad + s.h
+    # WGS84 normal gravity at height (NIMA TR8350.2 eq. 4-3, second order in h/a) and
+    # its north component (Groves 2013 eq. 2.140): within 1e-6 m/s^2 of the J2..J8 field
     g = (earth.GAMMA_E * (1.0 + _SOMIGLIANA_K * sL * sL) / math.sqrt(w2)
-         * (1.0 - 2.0 * s.h / earth.A))
+         * (1.0 - 2.0 / earth.A * (1.0 + earth.F + _M_GEO - 2.0 * earth.F * sL * sL) * s.h
+            + 3.0 * s.h * s.h / (earth.A * earth.A)))
+    g_north = -8.08e-9 * s.h * 2.0 * sL * cL
     vN, vE, vD = (float(x) for x in s.v_n)
     wN = 2.0 * _W * cL + vE / RE
     wE = -vN / RN
     wD = -2.0 * _W * sL - vE * sL / (cL * RE)
-    return np.array([-(wE * vD - wD * vE), -(wD * vN - wN * vD), g - (wN * vE - wE * vN)])
+    return np.array([g_north - (wE * vD - wD * vE), -(wD * vN - wN * vD),
+                     g - (wN * vE - wE * vN)])
 
 
 def _check_state_and_field(state: object, gravitation: object) -> None:
