@@ -336,3 +336,20 @@ def test_gravimetry_in_both_frames():
     assert np.all(np.abs(n.ned[m] - e.ned[m]) <= 0.05 * e.sigma_ned[m])
     np.testing.assert_allclose(n.sigma_ned[m], e.sigma_ned[m], rtol=0.05)
     assert a["n"].smoothed_lp_score.rms_mgal <= 1.0
+
+
+@pytest.mark.slow
+def test_open_loop_in_both_frames():
+    """Open loop: the free n-frame strapdown corrected by its estimate (correct_state
+    dispatches the n-frame layout) agrees with the e-frame's within 5 % of the sigma
+    (measured 4e-4)."""
+    sc = car_drive(120.0, TACTICAL, imu_rate_hz=50.0, outages=[(60.0, 90.0)], rng=3)
+    res = {}
+    for frame in "en":
+        cfg = ekf.FilterConfig(TACTICAL, layout=NAV15, frame=frame, closed_loop=False)
+        res[frame] = ekf.ErrorStateEKF(sc.truth0, cfg).run(
+            sc.t, sc.dtheta_p, sc.dv_p, sc.measurements, outages=[(60.0, 90.0)])
+    e, n = res["e"], res["n"]
+    d = np.abs(np.einsum("kji,kj->ki", e.nav.C_ne, n.nav.r_e - e.nav.r_e)).max(axis=1)
+    sig = np.interp(e.nav.t, e.t_epoch, e.sigma_ned[:, :3].min(axis=1))
+    assert np.all(d <= 0.05 * sig)

@@ -341,13 +341,22 @@ class FilterConfig:
         are always counted).
     aux : tuple of AuxModel
         Models of auxiliary blocks of the layout (receiver clock, ...).
+    frame : {"e", "n"}
+        The mechanisation and error model: ``"e"`` (default) the Earth-fixed
+        strapdown (:mod:`insgnss.strapdown`) with the psi-angle model
+        (:mod:`insgnss.errors`); ``"n"`` the local-level NED strapdown
+        (:mod:`insgnss.strapdown_n`) with the phi-angle model
+        (:mod:`insgnss.errors_n`). With ``"n"`` an e-frame ``layout`` is translated
+        block by block (``dx_e -> dr_n``, ``psi_e -> phi_n``, ...); the measurements
+        serve both through one ``h(x)`` (``H_n = H_e T``, docs/nframe.md).
 
     Raises
     ------
     TypeError
         ``imu`` not an ImuSpec, ``layout`` not a StateLayout.
     ValueError
-        A layout with ``dg_e`` but no ``gravity``; negative ``cov_step_s`` or
+        A ``frame`` other than "e" or "n", an n-frame layout with ``frame="e"``;
+        a layout with ``dg_e`` but no ``gravity``; negative ``cov_step_s`` or
         ``f_smoothing_s``; a gate probability outside (0, 1] or for a kind no
         measurement has; gate parameters out of range; an aux block not in the
         layout, two aux models for one block; a block of the layout that is neither
