@@ -86,6 +86,7 @@ __all__ = [
     "first_order_discrete",
     "propagate",
     "series_transition",
+    "gravity_gradient_unchecked",
     "transition_over",
     "transition_unchecked",
 ]
@@ -1119,6 +1120,20 @@ def transition_over(
     Phi, Qd = transition_unchecked(layout, r, C, f, dt, imu, gravity, bool(include_gamma),
                                    int(order))
     return Discrete(Phi.reshape(lead + Phi.shape[-2:]), Qd.reshape(lead + Qd.shape[-2:]))
+
+
+def gravity_gradient_unchecked(r_e: NDArray) -> NDArray[np.float64]:
+    """:func:`insgnss.earth.gravity_gradient_e` of valid positions (..., 3) without its
+    input checks: the kernel of the filters' ``F`` (this module's and
+    :mod:`insgnss.errors_n`'s).
+
+    Examples
+    --------
+    >>> G = gravity_gradient_unchecked(earth.geodetic_to_ecef(0.8, 0.2, 0.0))
+    >>> bool(np.allclose(G, earth.gravity_gradient_e(earth.geodetic_to_ecef(0.8, 0.2, 0.0))))
+    True
+    """
+    return _gravity_gradient(r_e)
 
 
 def _gravity_gradient(r_e: NDArray) -> NDArray:

@@ -67,6 +67,7 @@ from .errors import (
     GravitySpec,
     NoiseInput,
     StateLayout,
+    gravity_gradient_unchecked,
     propagate,
     series_transition,
     with_turn_on,
@@ -238,16 +239,24 @@ def _C_ne(sL: NDArray, cL: NDArray, so: NDArray, co: NDArray) -> NDArray:
 
 
 def _gravity_gradient_n(sL: NDArray, cL: NDArray, h: NDArray, N: NDArray | None = None
-                        ) -> NDArray:
-    """``C_en (Gamma_e - Omega Omega) C_ne`` of the normal field (symmetric about z, so
-    evaluated at longitude 0), (..., 3, 3)."""
-    zero, one = np.zeros_like(sL), np.ones_like(sL)
+                        ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """``C_en (Gamma_e - Omega Omega) C_ne`` of the normal field, its non-zero elements
+    ``(NN, ND, DD, EE)`` (the tensor is symmetric; NE and ED vanish).
+
+    The field is symmetric about z, so the tensor is evaluated at longitude 0, where
+    ``Gamma_e = [[a, 0, b], [0, d, 0], [b, 0, c]]`` and the north and down axes are
+    ``(-sin L, 0, cos L)`` and ``(-cos L, 0, -sin L)``.
+    """
     if N is None:
         N = _radii(sL)[1]
-    rc = (N + h) * cL
-    r_e = np.stack([rc, zero, (N * (1.0 - earth.E2) + h) * sL], axis=-1)
-    C = _C_ne(sL, cL, zero, one)
-    return np.swapaxes(C, -1, -2) @ earth.gravity_gradient_e(r_e) @ C
+    r_e = np.zeros(sL.shape + (3,))
+    r_e[..., 0] = (N + h) * cL
+    r_e[..., 2] = (N * (1.0 - earth.E2) + h) * sL
+    G = gravity_gradient_unchecked(r_e)
+    a, b, c, d = G[..., 0, 0], G[..., 0, 2], G[..., 2, 2], G[..., 1, 1]
+    s2, c2, sc = sL * sL, cL * cL, sL * cL
+    return (s2 * a - 2.0 * sc * b + c2 * c, sc * (a - c) + (s2 - c2) * b,
+            c2 * a + 2.0 * sc * b + s2 * c, d)
 
 
 def _F_n(layout: StateLayout, lat: NDArray, h: NDArray, v_n: NDArray, C_pn: NDArray,
@@ -314,9 +323,13 @@ def _F_n(layout: StateLayout, lat: NDArray, h: NDArray, v_n: NDArray, C_pn: NDAr
                 s2 = sL * sL
                 g_d = (earth.GAMMA_E * (1.0 + _SOMIGLIANA_K * s2) / np.sqrt(1.0 - earth.E2 * s2)
                        * (1.0 - 2.0 * h / earth.A))
-                F[..., v, r] += _gravity_gradient_n(sL, cL, h, N)
-                F[..., v.start, r.start] += g_d * iRN
-                F[..., v.start + 1, r.start + 1] += g_d * iRE
+                gNN, gND, gDD, gEE = _gravity_gradient_n(sL, cL, h, N)
+                i, j = v.start, r.start
+                F[..., i, j] += gNN + g_d * iRN
+                F[..., i, j + 2] += gND
+                F[..., i + 2, j] += gND
+                F[..., i + 2, j + 2] += gDD
+                F[..., i + 1, j + 1] += gEE + g_d * iRE
         wN, wE, wD = 2.0 * ieN + enN, enE, 2.0 * ieD + enD
         put(v, v, ((VT00, wD + VT01, -wE), (-wD, VT11, wN), (wE + VT20, -wN + VT21, None)))
         if p is not None:

@@ -675,6 +675,38 @@ def _quat_of_dcm(C: NDArray) -> NDArray:
     return out
 
 
+def quat_of_dcm(C: NDArray) -> NDArray[np.float64]:
+    """The unit quaternion ``[x, y, z, w]`` of a rotation matrix (3, 3), unchecked.
+
+    Shepperd's method, the home of the batch strapdowns' first attitude (this one's
+    and :mod:`insgnss.strapdown_n`'s); :func:`insgnss.attitude.dcm_to_quat` is the
+    checked, stacked one.
+
+    Examples
+    --------
+    >>> quat_of_dcm(np.eye(3))
+    array([0., 0., 0., 1.])
+    """
+    return _quat_of_dcm(C)
+
+
+def turned_dcm(q: NDArray, C_ei: FrameRotationZ) -> NDArray[np.float64]:
+    """``R_3(theta_k) C(q_k)`` (n, 3, 3) of unit quaternions ``q`` (4, n, scalar last),
+    in closed form, unchecked: the batch strapdowns' attitudes in e.
+
+    Examples
+    --------
+    >>> q = np.array([[0.0], [0.0], [0.0], [1.0]])
+    >>> turned_dcm(q, FrameRotationZ(np.array([0.0])))[0]
+    array([[1., 0., 0.],
+           [0., 1., 0.],
+           [0., 0., 1.]])
+    """
+    out = np.empty((q.shape[1], 3, 3))
+    _turned_dcm(q, C_ei.cos, C_ei.sin, out)
+    return out
+
+
 def _turned(C_ei: FrameRotationZ, x_i: NDArray) -> NDArray:
     """``C_ei x_i`` of a component-first series (3, n), as an (n, 3) series."""
     c, s = C_ei.cos, C_ei.sin

@@ -73,13 +73,10 @@ from ._validate import (
 from .attitude import (
     FrameRotationZ,
     dcm_to_euler,
-    dcm_to_quat,
     euler_to_dcm,
     quat_cumprod,
     quat_from_rotvec,
-    quat_mul,
     quat_rotate,
-    quat_to_dcm,
     rodrigues,
 )
 from .strapdown import (
@@ -88,7 +85,9 @@ from .strapdown import (
     NavState,
     check_increments,
     coning_sculling,
+    quat_of_dcm,
     resolve_gravitation,
+    turned_dcm,
 )
 
 __all__ = [
@@ -553,7 +552,7 @@ def integrate_unchecked(
     phi, dvc = coning_sculling(dthT[:, 1:], dvT[:, 1:], dthT[:, :-1], dvT[:, :-1])
     # body attitude chain in the inertial frame i = e at state.t (the e-frame's chain)
     q = np.empty((4, n + 1))
-    q[:, 0] = dcm_to_quat(C_pe0)
+    q[:, 0] = quat_of_dcm(C_pe0)
     q[:, 1:] = quat_from_rotvec(phi)
     q = quat_cumprod(q)
     q /= np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
@@ -581,7 +580,7 @@ def integrate_unchecked(
         lat[out], lon[out], h[out], v[:, out] = L_b, l_b, h_b, v_b
     # attitude: C_pe(k) = R_3(theta_k) C_pi(k); C_pn(k) = C_en(k) C_pe(k), i.e. the frame
     # rotation Z_k = C_en(k) R_3(w dt) C_ne(k-1) applied interval by interval
-    C_pe = quat_to_dcm(quat_mul(FrameRotationZ(theta).as_quat(), q).T)
+    C_pe = turned_dcm(q, FrameRotationZ(theta))
     C_pe[0] = C_pe0
     return NavSeriesN(t_all, lat, lon, h, np.ascontiguousarray(v.T), C_pe)
 
