@@ -330,7 +330,10 @@ def test_gravimetry_in_both_frames():
     from insgnss.workflows.survey_study import assess, run_survey
 
     sv = airborne_survey(1, 6e3, rng=0, imu_rate_hz=50.0)
-    a = {f: assess(sv, run_survey(sv, frame=f)) for f in "en"}
+    run_e = run_survey(sv)
+    # the same Gauss-Markov model (its field statistics are the costly part)
+    a = {"e": assess(sv, run_e), "n": assess(sv, run_survey(sv, gravity=run_e.gravity,
+                                                            frame="n"))}
     e, n = a["e"].smoothed, a["n"].smoothed
     m = a["e"].mask
     assert np.all(np.abs(n.ned[m] - e.ned[m]) <= 0.05 * e.sigma_ned[m])
