@@ -103,7 +103,7 @@ __all__ = [
 
 GravityFn = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 
-#: Largest |latitude| [rad] of the local-level mechanisation: 89.9 deg (11 km from a
+#: Largest absolute latitude [rad] of the local-level mechanisation: 89.9 deg (11 km from a
 #: pole). Beyond it the longitude rate ``v_E / ((N + h) cos lat)`` changes so fast
 #: that the midpoint rule of one interval loses the 1e-9 rad level (at 300 m/s and
 #: 100 Hz the longitude turns by 3 m / d per interval at a distance d from the pole).
