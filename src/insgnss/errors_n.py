@@ -680,10 +680,10 @@ def e_from_n(layout: StateLayout, lat: float, lon: float, h: float, v_n: ArrayLi
     Examples
     --------
     >>> T = e_from_n(NAV15_N, 0.0, 0.0, 0.0, [0.0, 0.0, 0.0])
-    >>> T[:3, :3]  # at lat = lon = 0: north = z, east = y, down = -x
+    >>> T[:3, :3] + 0.0  # at lat = lon = 0: north = z, east = y, down = -x
     array([[ 0.,  0., -1.],
            [ 0.,  1.,  0.],
-           [ 1.,  0., -0.]])
+           [ 1.,  0.,  0.]])
     """
     C, Th, vx = _nav_map(lat, lon, h, as_array(v_n, "v_n", (3,)))
     T = np.eye(layout.dim)
