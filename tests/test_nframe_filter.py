@@ -356,3 +356,25 @@ def test_open_loop_in_both_frames():
     d = np.abs(np.einsum("kji,kj->ki", e.nav.C_ne, n.nav.r_e - e.nav.r_e)).max(axis=1)
     sig = np.interp(e.nav.t, e.t_epoch, e.sigma_ned[:, :3].min(axis=1))
     assert np.all(d <= 0.05 * sig)
+
+
+def test_chunked_n_frame_run_equals_one_run():
+    """runner.run_chunks with frame="n": chunks cut between records give one run's
+    records (the same strapdown batches and covariance steps)."""
+    from insgnss import runner
+
+    sc = car_drive(30.0, TACTICAL, imu_rate_hz=100.0, rng=3)
+    cfg = ekf.FilterConfig(TACTICAL, frame="n")
+    opts = {"outages": [(8.0, 17.5)]}
+    one = ekf.ErrorStateEKF(sc.truth0, cfg).run(sc.t, sc.dtheta_p, sc.dv_p, sc.measurements,
+                                                **opts)
+    edges = [0, 1234, 1500, 2217, len(sc.t)]
+    pieces = []
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        lo = sc.t[a - 1] if a else -np.inf
+        meas = [m for m in sc.measurements if lo < m.t <= sc.t[b - 1]]
+        pieces.append(runner.Chunk(sc.t[a:b], sc.dtheta_p[a:b], sc.dv_p[a:b], meas))
+    chunked = ekf.ErrorStateEKF(sc.truth0, cfg).run_chunks(iter(pieces), **opts)
+    np.testing.assert_array_equal(chunked.t_epoch, one.t_epoch)
+    np.testing.assert_allclose(chunked.nav.r_e, one.nav.r_e, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(chunked.sigma_ned, one.sigma_ned, rtol=1e-10, atol=0)
