@@ -64,7 +64,7 @@ def day_chunks(hours: float, chunk_s: float, seed: int = 0):
     dt = 1.0 / RATE_HZ
     n_total = int(round(hours * 3600.0 * RATE_HZ))
     per_chunk = int(round(chunk_s * RATE_HZ))
-    cov_r, cov_v = 0.5**2, 0.03**2
+    sigma_r, sigma_v = 0.5, 0.03  # standard deviations per axis [m], [m/s]
     for a in range(0, n_total, per_chunk):
         k = np.arange(a + 1, min(n_total, a + per_chunk) + 1)
         t = k * dt
@@ -74,8 +74,9 @@ def day_chunks(hours: float, chunk_s: float, seed: int = 0):
         seconds = np.arange(np.floor(t[0]) + (t[0] % 1.0 > 0), np.floor(t[-1] + 1e-9) + 1)
         meas = []
         for s in seconds:
-            meas.append(GnssPosition(float(s), nav0.r_e + 0.5 * rng.standard_normal(3), cov_r))
-            meas.append(GnssVelocity(float(s), 0.03 * rng.standard_normal(3), cov_v))
+            meas.append(GnssPosition(float(s), nav0.r_e + sigma_r * rng.standard_normal(3),
+                                     sigma_r))
+            meas.append(GnssVelocity(float(s), sigma_v * rng.standard_normal(3), sigma_v))
         yield Chunk(t, dth, dv, meas)
 
 
@@ -98,6 +99,8 @@ def child(hours: float, chunk_s: float) -> dict[str, float]:
         "asymmetry_P": float(np.abs(P - P.T).max() / np.abs(P).max()),
         "pos_sigma_end_m": float(res.sigma_ned[-1, :3].max()),
         "layout_dim": kf.layout.dim,
+        "updates": sum(h.n for h in res.health.kinds.values()),
+        "rejected": sum(h.rejected for h in res.health.kinds.values()),
     }
 
 
@@ -114,7 +117,8 @@ def main(hours: tuple[float, ...] = (1.0, 6.0, 24.0), chunk_s: float = 3600.0
               f"({r['samples_per_cpu_s']:,.0f} samples per CPU second), wall {r['wall_s']:.1f} s; "
               f"peak RSS {r['peak_rss_mb']:.0f} MB; min eigenvalue of P {r['min_eig_P']:.3e}, "
               f"asymmetry of P {r['asymmetry_P']:.1e}; load average "
-              + " ".join(f"{v:.2f}" for v in os.getloadavg()))
+              + " ".join(f"{v:.2f}" for v in os.getloadavg())
+              + f"; gate: {r['rejected']} of {r['updates']} fixes rejected")
         print(f"long_run_{r['hours']:g}h_peak_rss_mb={r['peak_rss_mb']:.0f}")
     print(f"long_run_peak_rss_mb={out[-1]['peak_rss_mb']:.0f}")
     return out

@@ -254,38 +254,49 @@ def bridge_gaps(
 
 
 class _Rows:
-    """A growing stack of equal-shaped rows (a list of arrays without one object per row)."""
+    """A growing stack of equal-shaped rows, kept in blocks of :data:`_BLOCK` rows (no
+    object per row, no reallocation of what is stored)."""
 
-    __slots__ = ("_buf", "n")
+    __slots__ = ("_blocks", "_k", "n")
 
     def __init__(self) -> None:
-        self._buf: NDArray | None = None
+        self._blocks: list[NDArray] = []
+        self._k = _BLOCK  # rows used in the last block
         self.n = 0
 
     def append(self, row: ArrayLike) -> None:
         r = np.asarray(row)
-        if self._buf is None:
-            self._buf = np.empty((64,) + r.shape, dtype=r.dtype)
-        elif self.n == len(self._buf):  # grow by half: at most a third unused
-            grown = np.empty((self.n + self.n // 2,) + self._buf.shape[1:],
-                             dtype=self._buf.dtype)
-            grown[: self.n] = self._buf
-            self._buf = grown
-        self._buf[self.n] = r
+        if self._k == _BLOCK:
+            self._blocks.append(np.empty((_BLOCK,) + r.shape, dtype=r.dtype))
+            self._k = 0
+        self._blocks[-1][self._k] = r
+        self._k += 1
         self.n += 1
 
     def last(self) -> NDArray:
-        assert self._buf is not None
-        return self._buf[self.n - 1]
+        return self._blocks[-1][self._k - 1]
 
     def array(self, shape: tuple[int, ...] = (0,), dtype: Any = float) -> NDArray:
         """The rows as one array; ``shape`` and ``dtype`` of an empty stack. The stack
-        hands its buffer over (no copy) and starts afresh."""
-        if self._buf is None:
+        hands its rows over and starts afresh."""
+        blocks, k = self._blocks, self._k
+        self._blocks, self._k, self.n = [], _BLOCK, 0
+        if not blocks:
             return np.zeros(shape, dtype=dtype)
-        out = self._buf[: self.n]
-        self._buf, self.n = None, 0
+        if len(blocks) == 1:
+            return blocks[0][:k]
+        out = np.empty((_BLOCK * (len(blocks) - 1) + k,) + blocks[0].shape[1:],
+                       dtype=blocks[0].dtype)
+        for i in range(len(blocks)):  # block by block, each freed once copied
+            b = blocks[i]
+            blocks[i] = None  # type: ignore[call-overload]
+            out[i * _BLOCK : i * _BLOCK + (len(b) if i < len(blocks) - 1 else k)] = (
+                b if i < len(blocks) - 1 else b[:k])
         return out
+
+
+#: Rows per block of a :class:`_Rows` store
+_BLOCK = 1024
 
 
 class _Innovations:
