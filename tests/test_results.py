@@ -13,7 +13,7 @@ from insgnss.imu import TACTICAL
 from insgnss.results import FilterResult, nav_between, nav_frame, nav_select
 from insgnss.sim import scenarios
 
-pd = pytest.importorskip("pandas")
+import pandas as pd  # noqa: E402  (in the test extra)
 
 OUTAGE = (20.0, 26.0)
 
@@ -112,6 +112,24 @@ def test_slicing_by_index(result):
     np.testing.assert_array_equal(nav_select(result.nav, slice(10, 20)).t, result.nav.t[10:20])
     idx = np.array([0, 7, 3])
     np.testing.assert_array_equal(result[idx].t_epoch, result.t_epoch[idx])
+
+
+def test_nav_series_slices_by_index_and_time_and_goes_to_pandas(result):
+    """result.nav[10:20] (which raised a TypeError before) is the series of those rows;
+    one int is still one NavState; between() and to_frame() are the module functions'."""
+    nav = result.nav
+    part = nav[10:20]
+    np.testing.assert_array_equal(part.t, nav.t[10:20])
+    np.testing.assert_array_equal(part.C_pe, nav.C_pe[10:20])
+    assert type(nav[3]).__name__ == "NavState" and nav[3].t == nav.t[3]
+    m = nav.t > nav.t[-1] - 5.0
+    np.testing.assert_array_equal(nav[m].r_e, nav.r_e[m])
+    a, b = nav.t[100], nav.t[200]
+    np.testing.assert_array_equal(nav.between(a, b).t, nav_between(nav, a, b).t)
+    assert nav.between(a, b).t.size == 101
+    pd.testing.assert_frame_equal(nav[10:20].to_frame(), nav_frame(nav)[10:20])
+    with pytest.raises(TypeError, match="one sample is `nav\\[k\\]`|index array"):
+        nav[1.5]
 
 
 def test_slicing_refuses_bad_input(result):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -278,3 +279,44 @@ def readonly(a: NDArray) -> NDArray:
 def interp_rows(t: NDArray, tq: NDArray, y: NDArray) -> NDArray:
     """Linear interpolation of every column of ``y`` (n, k) from times ``t`` to ``tq``."""
     return np.stack([np.interp(tq, t, y[:, i]) for i in range(y.shape[1])], axis=1)
+
+
+def row_index(key: object, n: int, name: str) -> NDArray[np.intp] | slice:
+    """Validate a slice, an index array or a boolean mask of ``n`` rows (not one int)."""
+    if isinstance(key, slice):
+        return key
+    if isinstance(key, (int, np.integer)) and not isinstance(key, bool):
+        raise TypeError(f"Expected `{name}` to be a slice, an index array or a boolean mask "
+                        f"(one sample is `nav[k]`), got the int {key}")
+    arr = np.asarray(key)
+    if arr.dtype == bool:
+        if arr.shape != (n,):
+            raise ValueError(f"Expected the boolean mask `{name}` to have shape ({n},), "
+                             f"got {arr.shape}")
+        return np.flatnonzero(arr)
+    if arr.ndim != 1 or not np.issubdtype(arr.dtype, np.integer):
+        raise TypeError(f"Expected `{name}` to be a slice, a 1-D integer index array or a "
+                        f"boolean mask of shape ({n},), got {arr.dtype} of shape {arr.shape}")
+    return arr.astype(np.intp)
+
+
+def time_span(t0_s: object, t1_s: object) -> tuple[float, float]:
+    """Validate a time window ``t0_s <= t1_s`` [s] given as two numbers."""
+    for name, v in (("t0_s", t0_s), ("t1_s", t1_s)):
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+            raise TypeError(f"Expected `{name}` to be a number [s], got {type(v).__name__}")
+    a, b = float(t0_s), float(t1_s)  # type: ignore[arg-type]
+    if np.isnan(a) or np.isnan(b) or b < a:
+        raise ValueError(f"Expected `t0_s` <= `t1_s`, got {a} and {b}")
+    return a, b
+
+
+def import_pandas() -> Any:
+    """pandas, imported only when a table is asked for (it is an optional dependency)."""
+    import importlib
+
+    try:
+        return importlib.import_module("pandas")
+    except ImportError as exc:  # pragma: no cover - pandas is in the test extra
+        raise ImportError("to_frame needs pandas: pip install pandas "
+                          "(or insgnss[pandas])") from exc

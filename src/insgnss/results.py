@@ -15,9 +15,10 @@ from typing import Any, TextIO
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._validate import import_pandas, row_index, time_span
 from .errors import StateLayout
 from .gating import KindHealth
-from .strapdown import NavSeries
+from .strapdown import NAV_COLUMNS, NavSeries, nav_columns
 
 __all__ = [
     "UpdateResult",
@@ -30,40 +31,6 @@ __all__ = [
     "nav_select",
     "nav_between",
 ]
-
-#: Columns of :func:`nav_frame` (the index is ``t_s``), the same names and units as
-#: :meth:`FilterResult.save_csv` and the GNSS solution CSV (:mod:`insgnss.io.solution_csv`).
-NAV_COLUMNS: tuple[str, ...] = ("lat_deg", "lon_deg", "h_m", "vn_mps", "ve_mps", "vd_mps",
-                                "roll_deg", "pitch_deg", "yaw_deg")
-_ECEF_COLUMNS = ("x_e_m", "y_e_m", "z_e_m", "vx_e_mps", "vy_e_mps", "vz_e_mps")
-
-
-def _pandas() -> Any:
-    import importlib
-
-    try:
-        pandas = importlib.import_module("pandas")
-    except ImportError as exc:  # pragma: no cover - pandas is in the test extra
-        raise ImportError("to_frame needs pandas: pip install pandas (or insgnss[docs])") from exc
-    return pandas
-
-
-def _nav_columns(nav: NavSeries, prefix: str = "", *, ecef: bool = False) -> dict[str, Any]:
-    g = nav.geodetic
-    v_n = nav.v_n
-    eul = np.degrees(nav.euler)
-    cols: dict[str, Any] = {
-        "lat_deg": np.degrees(g.lat), "lon_deg": np.degrees(g.lon), "h_m": g.h,
-        "vn_mps": v_n[:, 0], "ve_mps": v_n[:, 1], "vd_mps": v_n[:, 2],
-        "roll_deg": eul[:, 0], "pitch_deg": eul[:, 1], "yaw_deg": eul[:, 2],
-    }
-    if ecef:
-        for i, name in enumerate(_ECEF_COLUMNS[:3]):
-            cols[name] = nav.r_e[:, i]
-        for i, name in enumerate(_ECEF_COLUMNS[3:]):
-            cols[name] = nav.v_e[:, i]
-    return {prefix + k: v for k, v in cols.items()}
-
 
 def nav_frame(nav: NavSeries, *, ecef: bool = False) -> Any:
     """A navigation series as a :class:`pandas.DataFrame`, one row a sample.
@@ -95,28 +62,7 @@ def nav_frame(nav: NavSeries, *, ecef: bool = False) -> Any:
     >>> df.index.name, list(df.columns[:3]), round(float(df["lat_deg"].iloc[1]), 9)
     ('t_s', ['lat_deg', 'lon_deg', 'h_m'], 48.0)
     """
-    pd = _pandas()
-    index = pd.Index(np.asarray(nav.t, dtype=float), name="t_s")
-    return pd.DataFrame(_nav_columns(nav, ecef=ecef), index=index)
-
-
-def _rows(key: Any, n: int, name: str) -> NDArray[np.intp] | slice:
-    """Validate an index, slice, index array or boolean mask of ``n`` rows."""
-    if isinstance(key, slice):
-        return key
-    if isinstance(key, (int, np.integer)) and not isinstance(key, bool):
-        raise TypeError(f"Expected `{name}` to be a slice, an index array or a boolean mask "
-                        f"(one sample is `nav[k]`), got the int {key}")
-    arr = np.asarray(key)
-    if arr.dtype == bool:
-        if arr.shape != (n,):
-            raise ValueError(f"Expected the boolean mask `{name}` to have shape ({n},), "
-                             f"got {arr.shape}")
-        return np.flatnonzero(arr)
-    if arr.ndim != 1 or not np.issubdtype(arr.dtype, np.integer):
-        raise TypeError(f"Expected `{name}` to be a slice, a 1-D integer index array or a "
-                        f"boolean mask of shape ({n},), got {arr.dtype} of shape {arr.shape}")
-    return arr.astype(np.intp)
+    return nav.to_frame(ecef=ecef)
 
 
 def nav_select(nav: NavSeries, rows: slice | ArrayLike) -> NavSeries:
@@ -129,18 +75,8 @@ def nav_select(nav: NavSeries, rows: slice | ArrayLike) -> NavSeries:
     >>> nav_select(nav, slice(1, 3)).t, nav_select(nav, nav.t > 2.5).t
     (array([1., 2.]), array([3., 4.]))
     """
-    k = _rows(rows, len(nav.t), "rows")
+    k = row_index(rows, len(nav.t), "rows")
     return NavSeries(nav.t[k], nav.r_e[k], nav.v_e[k], nav.C_pe[k])
-
-
-def _window(t0_s: float, t1_s: float) -> tuple[float, float]:
-    for name, v in (("t0_s", t0_s), ("t1_s", t1_s)):
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-            raise TypeError(f"Expected `{name}` to be a number [s], got {type(v).__name__}")
-    a, b = float(t0_s), float(t1_s)
-    if np.isnan(a) or np.isnan(b) or b < a:
-        raise ValueError(f"Expected `t0_s` <= `t1_s`, got {a} and {b}")
-    return a, b
 
 
 def nav_between(nav: NavSeries, t0_s: float, t1_s: float) -> NavSeries:
@@ -153,7 +89,7 @@ def nav_between(nav: NavSeries, t0_s: float, t1_s: float) -> NavSeries:
     >>> nav_between(nav, 1.0, 3.0).t
     array([1., 2., 3.])
     """
-    a, b = _window(t0_s, t1_s)
+    a, b = time_span(t0_s, t1_s)
     return nav_select(nav, (nav.t >= a) & (nav.t <= b))
 
 
@@ -195,7 +131,7 @@ class InnovationRecord:
 
     def select(self, rows: slice | ArrayLike) -> InnovationRecord:
         """The measurements ``rows`` (a slice, an index array or a boolean mask)."""
-        k = _rows(rows, len(self.t), "rows")
+        k = row_index(rows, len(self.t), "rows")
         return InnovationRecord(self.t[k], self.nu[k], self.S[k], self.nis[k],
                                 self.accepted[k],
                                 None if self.action is None else self.action[k])
@@ -216,7 +152,7 @@ class InnovationRecord:
             same unit), ``nis`` (normalised innovation squared, dimensionless),
             ``dim`` (the measurement's dimension), ``accepted`` and ``action``.
         """
-        pd = _pandas()
+        pd = import_pandas()
         suffix = f"_{unit}" if unit else ""
         d = self.nu.shape[1] if self.nu.ndim == 2 else 1
         nu = self.nu.reshape(len(self.t), d)
@@ -416,11 +352,11 @@ class FilterResult:
             df.loc[100.0:200.0, ["h_m", "yaw_deg"]]
             result.to_frame("gnss_pos")["nis"].describe()
         """
-        pd = _pandas()
+        pd = import_pandas()
         if which == "nav":
             return nav_frame(self.nav, ecef=ecef)
         if which == "records":
-            cols = _nav_columns(self.solution_epoch, ecef=ecef)
+            cols = nav_columns(self.solution_epoch, ecef=ecef)
             names = ("sd_n_m", "sd_e_m", "sd_d_m", "sd_vn_mps", "sd_ve_mps", "sd_vd_mps",
                      "sd_psi_n_deg", "sd_psi_e_deg", "sd_psi_d_deg")
             for i, name in enumerate(names):
@@ -449,7 +385,7 @@ class FilterResult:
         from the first to the last kept record's time, the outages clipped to that
         span. ``withheld`` and ``health`` still describe the whole run.
         """
-        k = _rows(rows, len(self.t_epoch), "rows")
+        k = row_index(rows, len(self.t_epoch), "rows")
         idx = np.arange(len(self.t_epoch))[k]
         if idx.size == 0:
             raise ValueError(f"Expected `rows` to select at least one of the "
@@ -471,7 +407,7 @@ class FilterResult:
             outage = result.between(300.0, 360.0)
             outage.to_frame()
         """
-        a, b = _window(t0_s, t1_s)
+        a, b = time_span(t0_s, t1_s)
         idx = np.flatnonzero((self.t_epoch >= a) & (self.t_epoch <= b))
         return self._select(idx, a, b)
 

@@ -46,6 +46,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -56,12 +57,15 @@ from ._validate import (
     angle,
     as_array,
     ecef_position,
+    import_pandas,
     increasing_times,
     norm_at_most,
     num,
     positive,
     rotation_matrix,
+    row_index,
     scalar,
+    time_span,
     warn,
 )
 from .attitude import (
@@ -215,12 +219,67 @@ class NavSeries(_NavGeometry):
     def __len__(self) -> int:
         return len(self.t)
 
-    def __getitem__(self, k: int) -> NavState:
-        return NavState.unchecked(float(self.t[k]), self.r_e[k], self.v_e[k], self.C_pe[k])
+    @overload
+    def __getitem__(self, k: int | np.integer) -> NavState: ...
+
+    @overload
+    def __getitem__(self, k: slice | ArrayLike) -> NavSeries: ...
+
+    def __getitem__(self, k: Any) -> NavState | NavSeries:
+        """One sample (an int: a :class:`NavState`), or the samples of a slice, an
+        index array or a boolean mask (a :class:`NavSeries`)."""
+        if isinstance(k, (int, np.integer)) and not isinstance(k, bool):
+            return NavState.unchecked(float(self.t[k]), self.r_e[k], self.v_e[k], self.C_pe[k])
+        rows = row_index(k, len(self.t), "k")
+        return NavSeries(self.t[rows], self.r_e[rows], self.v_e[rows], self.C_pe[rows])
+
+    def between(self, t0_s: float, t1_s: float) -> NavSeries:
+        """The samples with ``t0_s <= t <= t1_s`` [s] (both ends included, as pandas' ``loc``)."""
+        a, b = time_span(t0_s, t1_s)
+        return self[(self.t >= a) & (self.t <= b)]
+
+    def to_frame(self, *, ecef: bool = False) -> Any:
+        """The series as a :class:`pandas.DataFrame`, one row a sample.
+
+        Index ``t_s`` [s]; columns :data:`NAV_COLUMNS` (WGS84 latitude and
+        longitude [deg], ellipsoidal height [m], NED velocity [m/s], roll, pitch,
+        yaw of the body relative to NED [deg], ZYX), with ``ecef=True`` also the
+        ECEF position and velocity (``x_e_m ... vz_e_mps``). pandas is imported
+        only here.
+        """
+        pd = import_pandas()
+        index = pd.Index(np.asarray(self.t, dtype=float), name="t_s")
+        return pd.DataFrame(nav_columns(self, ecef=ecef), index=index)
 
     @property
     def final(self) -> NavState:
         return self[len(self.t) - 1]
+
+
+#: Columns of :meth:`NavSeries.to_frame` (the index is ``t_s``), the same names and units
+#: as :meth:`insgnss.results.FilterResult.save_csv` and the GNSS solution CSV
+#: (:mod:`insgnss.io.solution_csv`).
+NAV_COLUMNS: tuple[str, ...] = ("lat_deg", "lon_deg", "h_m", "vn_mps", "ve_mps", "vd_mps",
+                                "roll_deg", "pitch_deg", "yaw_deg")
+_ECEF_COLUMNS = ("x_e_m", "y_e_m", "z_e_m", "vx_e_mps", "vy_e_mps", "vz_e_mps")
+
+
+def nav_columns(nav: NavSeries, prefix: str = "", *, ecef: bool = False) -> dict[str, Any]:
+    """The table columns of a series (:data:`NAV_COLUMNS`, optionally ECEF), names prefixed."""
+    g = nav.geodetic
+    v_n = nav.v_n
+    eul = np.degrees(nav.euler)
+    cols: dict[str, Any] = {
+        "lat_deg": np.degrees(g.lat), "lon_deg": np.degrees(g.lon), "h_m": g.h,
+        "vn_mps": v_n[:, 0], "ve_mps": v_n[:, 1], "vd_mps": v_n[:, 2],
+        "roll_deg": eul[:, 0], "pitch_deg": eul[:, 1], "yaw_deg": eul[:, 2],
+    }
+    if ecef:
+        for i, name in enumerate(_ECEF_COLUMNS[:3]):
+            cols[name] = nav.r_e[:, i]
+        for i, name in enumerate(_ECEF_COLUMNS[3:]):
+            cols[name] = nav.v_e[:, i]
+    return {prefix + k: v for k, v in cols.items()}
 
 
 # --- plausibility of IMU data ------------------------------------------------------------
