@@ -322,7 +322,7 @@ def test_map_tasks_and_process_many_keep_order_and_failures():
 def test_same_numbers_serial_threads_processes_and_dask(serial):
     """The same study, bit for bit: serially, on two threads, on a two-process pool,
     and on a real dask cluster (LocalCluster, two worker processes, one thread each)."""
-    distributed = pytest.importorskip("distributed")
+    import distributed
     with ThreadPoolExecutor(2) as pool:
         threads = montecarlo.run(short_case, 4, seed=2026, executor=pool, progress=False,
                                  smoother=True)

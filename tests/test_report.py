@@ -229,7 +229,8 @@ def test_sigma_ned_needs_the_filters_values():
 
 def test_plot_errors_draws_the_exact_envelopes(short_run):
     """Every panel's +-3 sigma band is drawn at exactly 3 sigma_ned (degrees for psi)."""
-    pytest.importorskip("matplotlib")
+    import matplotlib  # noqa: F401
+
     from insgnss.analysis.plots import plot_errors
 
     sc, _, res = short_run

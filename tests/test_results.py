@@ -6,14 +6,13 @@ import io
 from dataclasses import replace
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from insgnss import ekf
 from insgnss.imu import TACTICAL
 from insgnss.results import FilterResult, nav_between, nav_frame, nav_select
 from insgnss.sim import scenarios
-
-import pandas as pd  # noqa: E402  (in the test extra)
 
 OUTAGE = (20.0, 26.0)
 
